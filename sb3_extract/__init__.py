@@ -1,0 +1,42 @@
+"""sb3-extract: EXTRACT (Zhang et al., CoRL 2024) skills, skill priors and hybrid skill SAC for Stable-Baselines3."""
+
+import gymnasium as gym
+
+from sb3_extract.envs.wrapper import SkillEnvWrapper
+from sb3_extract.library import SkillLibrary
+from sb3_extract.skill_model import SkillModel, SkillModelConfig
+
+__version__ = "0.1.0"
+
+KITCHEN_TARGET_ENV_ID = "sb3_extract/KitchenMKBL-v0"
+
+
+def _register_envs() -> None:
+    # a string entry point keeps `import sb3_extract` free of the kitchen extra until the env is made
+    if KITCHEN_TARGET_ENV_ID not in gym.registry:
+        gym.register(id=KITCHEN_TARGET_ENV_ID, entry_point="sb3_extract.envs.kitchen:KitchenTaskEnv")
+
+
+_register_envs()
+
+
+def __getattr__(name: str):
+    # the RL algorithm is imported lazily so that offline tools load without it
+    if name in {"PriorSAC", "SkillPolicy", "CnnSkillPolicy", "MultiInputSkillPolicy"}:
+        from sb3_extract import algos
+
+        return getattr(algos, name)
+    raise AttributeError(f"module 'sb3_extract' has no attribute {name!r}")
+
+
+__all__ = [
+    "KITCHEN_TARGET_ENV_ID",
+    "PriorSAC",
+    "SkillPolicy",
+    "CnnSkillPolicy",
+    "MultiInputSkillPolicy",
+    "SkillEnvWrapper",
+    "SkillLibrary",
+    "SkillModel",
+    "SkillModelConfig",
+]
