@@ -1,0 +1,90 @@
+import pytest
+import torch as th
+
+from sb3_extract.skill_model import SkillModel, SkillModelConfig, gaussian_kl
+
+SPEC = {"type": "vector", "shape": [4]}
+
+
+def make_model(**kwargs) -> SkillModel:
+    th.manual_seed(0)
+    config = SkillModelConfig(action_dim=2, obs_spec=SPEC, n_skills=3, z_dim=2, hidden_dim=16, prior_hidden_dim=16,
+                              prior_layers=2, max_len=6, **kwargs)
+    return SkillModel(config)
+
+
+def make_batch(lengths=(6, 3, 1)):
+    batch_size, steps = len(lengths), 6
+    mask = th.zeros(batch_size, steps, dtype=th.bool)
+    for i, length in enumerate(lengths):
+        mask[i, :length] = True
+    progress = th.stack([th.arange(1, steps + 1) / max(length, 1) for length in lengths]).float()
+    return {"actions": th.randn(batch_size, steps, 2), "mask": mask, "progress": progress,
+            "skill": th.tensor([0, 1, 2]), "obs": th.randn(batch_size, 4)}
+
+
+@pytest.mark.parametrize("autoregressive", [True, False])
+def test_padding_never_enters_the_loss(autoregressive):
+    model = make_model(autoregressive=autoregressive)
+    batch = make_batch()
+    th.manual_seed(1)
+    losses = model.loss(batch)
+    padded = dict(batch)
+    padded["actions"] = batch["actions"].clone()
+    padded["actions"][~batch["mask"]] = 1e3  # garbage in the padding
+    padded["progress"] = batch["progress"].clone()
+    padded["progress"][~batch["mask"]] = -7.0
+    th.manual_seed(1)
+    losses_padded = model.loss(padded)
+    for key in losses:
+        assert th.allclose(losses[key], losses_padded[key]), key
+    assert set(losses) == {"total", "recon", "progress", "kl", "skill_prior", "arg_prior"}
+
+
+def test_loss_is_weighted_sum_and_trains():
+    model = make_model()
+    batch = make_batch()
+    optimizer = th.optim.Adam(model.parameters(), lr=3e-3)
+    first = None
+    for _ in range(150):
+        losses = model.loss(batch)
+        expected = losses["recon"] + losses["progress"] + 1e-3 * losses["kl"] + losses["skill_prior"] + losses["arg_prior"]
+        assert th.allclose(losses["total"], expected)
+        optimizer.zero_grad()
+        losses["total"].backward()
+        optimizer.step()
+        first = first if first is not None else losses["recon"].item()
+    assert losses["recon"].item() < 0.5 * first
+    assert losses["skill_prior"].item() < 0.5  # 3 observations, 3 skills: the prior can memorise them
+
+
+def test_arg_prior_gets_no_gradient_into_the_encoder():
+    model = make_model()
+    losses = model.loss(make_batch())
+    losses["arg_prior"].backward()
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.encoder.parameters())
+
+
+def test_rollout_matches_teacher_forcing_on_its_own_actions():
+    model = make_model()
+    z, skill = th.randn(2, 2), th.tensor([0, 2])
+    actions, progress = model.decode(z, skill)
+    assert actions.shape == (2, 6, 2) and progress.shape == (2, 6)
+    forced_actions, forced_progress = model.decoder(z, skill, actions)
+    assert th.allclose(actions, forced_actions, atol=1e-5)
+    assert th.allclose(progress, forced_progress, atol=1e-5)
+
+
+def test_gaussian_kl_hand_computed():
+    # KL(N(1, 1) || N(0, 1)) = 0.5 per dim; summed over 2 dims
+    kl = gaussian_kl(th.ones(1, 2), th.zeros(1, 2), th.zeros(1, 2), th.zeros(1, 2))
+    assert th.allclose(kl, th.tensor([1.0]))
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="n_skills"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, n_skills=0)
+    with pytest.raises(ValueError, match="Unknown"):
+        SkillModelConfig.from_dict({"action_dim": 2, "obs_spec": SPEC, "zdim": 3})
+    with pytest.raises(ValueError, match="actions"):
+        make_model().loss({**make_batch(), "actions": th.zeros(3, 6, 5)})

@@ -1,0 +1,172 @@
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import SubprocVecEnv
+
+from sb3_extract import SkillEnvWrapper
+from sb3_extract.envs import flatten_skill_action, unflatten_skill_action
+from sb3_extract.testing import PointGoalEnv, make_tiny_library
+
+
+class CountingEnv(gym.Env):
+    """Reward r_t = t + 1; terminates after ``terminate_at`` steps; records executed actions."""
+
+    def __init__(self, terminate_at: int = 1000, truncate_at: int = 1000) -> None:
+        self.observation_space = spaces.Box(-1, 1, (3,), dtype=np.float32)
+        self.action_space = spaces.Box(-1, 1, (2,), dtype=np.float32)
+        self.terminate_at, self.truncate_at = terminate_at, truncate_at
+        self.actions: list[np.ndarray] = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(3, dtype=np.float32), {}
+
+    def step(self, action):
+        self.actions.append(np.array(action))
+        self.t += 1
+        info: dict[str, Any] = {"t": self.t, "is_success": self.t == self.terminate_at}
+        return np.zeros(3, dtype=np.float32), float(self.t), self.t >= self.terminate_at, self.t >= self.truncate_at, info
+
+
+def set_progress(library, bias: float):
+    """Make the decoder's progress head predict roughly ``bias`` at every step (weights zeroed)."""
+    head = library.model.decoder.progress_head
+    with th.no_grad():
+        head.weight.zero_()
+        head.bias.fill_(bias)
+
+
+def make(env, max_len=6, **kwargs):
+    library = make_tiny_library(env.observation_space, env.action_space, n_skills=3, z_dim=2, max_len=max_len)
+    return SkillEnvWrapper(env, library, **kwargs), library
+
+
+def test_action_space_and_max_length_stop():
+    wrapped, library = make(CountingEnv())
+    set_progress(library, 0.0)  # never reaches the threshold -> runs max_len steps
+    assert wrapped.action_space == spaces.Dict(skill=spaces.Discrete(3), arg=spaces.Box(-2, 2, (2,), np.float32))
+    wrapped.reset(seed=0)
+    _, reward, terminated, truncated, info = wrapped.step({"skill": 1, "arg": np.zeros(2, np.float32)})
+    assert info["skill_steps"] == 6
+    assert reward == pytest.approx(sum(range(1, 7)))
+    assert not terminated and not truncated
+
+
+def test_progress_stop_after_first_step():
+    wrapped, library = make(CountingEnv())
+    set_progress(library, 1.0)  # first step already reaches the threshold
+    wrapped.reset(seed=0)
+    _, reward, _, _, info = wrapped.step(np.array([2, 0.5, -0.5], dtype=np.float32))
+    assert info["skill_steps"] == 1 and reward == 1.0 and info["skill"] == 2
+
+
+def test_discounted_return_and_open_loop_actions():
+    env = CountingEnv()
+    wrapped, library = make(env, gamma=0.5)
+    set_progress(library, 0.0)
+    wrapped.reset(seed=0)
+    z = np.array([0.3, -0.7], dtype=np.float32)
+    _, _, _, _, info = wrapped.step({"skill": 0, "arg": z})
+    assert info["discounted_return"] == pytest.approx(sum(0.5**t * (t + 1) for t in range(6)))
+    decoded, _ = library.decode(0, z[None])
+    np.testing.assert_allclose(np.stack(env.actions), np.clip(decoded[0], -1, 1), rtol=1e-6)
+
+
+@pytest.mark.parametrize("terminate_at,truncate_at", [(3, 1000), (1000, 2)])
+def test_episode_end_inside_skill_stops_at_once(terminate_at, truncate_at):
+    wrapped, library = make(CountingEnv(terminate_at, truncate_at))
+    set_progress(library, 0.0)
+    wrapped.reset(seed=0)
+    _, reward, terminated, truncated, info = wrapped.step({"skill": 0, "arg": np.zeros(2, np.float32)})
+    steps = min(terminate_at, truncate_at)
+    assert info["skill_steps"] == steps
+    assert reward == pytest.approx(sum(range(1, steps + 1)))
+    assert terminated == (terminate_at <= truncate_at) and truncated == (truncate_at <= terminate_at)
+    assert info["t"] == steps and info["is_success"] == (terminate_at == steps)  # last low-level info forwarded
+
+
+def test_monitor_episode_statistics_are_in_env_steps():
+    env = Monitor(CountingEnv(terminate_at=10))
+    wrapped, library = make(env)
+    set_progress(library, 0.0)
+    wrapped.reset(seed=0)
+    done, infos = False, {}
+    while not done:
+        _, _, terminated, truncated, infos = wrapped.step({"skill": 0, "arg": np.zeros(2, np.float32)})
+        done = terminated or truncated
+    assert infos["episode"]["l"] == 10
+    assert infos["episode"]["r"] == pytest.approx(sum(range(1, 11)))
+
+
+@pytest.mark.parametrize(
+    "action,match",
+    [
+        (np.zeros(4, np.float32), "shape"),
+        ({"skill": 3, "arg": np.zeros(2, np.float32)}, "out of range"),
+        ({"skill": -1, "arg": np.zeros(2, np.float32)}, "out of range"),
+        ({"skill": 0, "arg": np.array([np.nan, 0.0], np.float32)}, "NaN"),
+        ({"skill": 0, "arg": np.zeros(3, np.float32)}, "shape"),
+        ({"skil": 0, "arg": np.zeros(2, np.float32)}, "keys"),
+        (np.array([0.5, 0.0, 0.0], np.float32), "integer"),
+    ],
+)
+def test_bad_actions_rejected_before_execution(action, match):
+    env = CountingEnv()
+    wrapped, _ = make(env)
+    wrapped.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        wrapped.step(action)
+    assert env.actions == []  # nothing was executed
+
+
+def test_env_mismatch_rejected():
+    lib_env = CountingEnv()
+    library = make_tiny_library(lib_env.observation_space, lib_env.action_space)
+    with pytest.raises(ValueError, match="action space"):
+        SkillEnvWrapper(_with_action_dim(3), library)
+    with pytest.raises(ValueError, match="Observation space"):
+        SkillEnvWrapper(PointGoalEnv(), library)  # 4-d observations, library expects 3-d
+
+
+def _with_action_dim(dim):
+    env = CountingEnv()
+    env.action_space = spaces.Box(-1, 1, (dim,), dtype=np.float32)
+    return env
+
+
+def test_check_env_passes():
+    wrapped, _ = make(PointGoalEnv())
+    gym_check_env(wrapped, skip_render_check=True)
+    sb3_check_env(wrapped, warn=False)
+
+
+def test_flat_action_helpers_round_trip():
+    flat = flatten_skill_action(np.array([2, 0]), np.array([[0.1, 0.2], [0.3, 0.4]]))
+    assert flat.shape == (2, 3)
+    skill, z = unflatten_skill_action(flat)
+    np.testing.assert_array_equal(skill, [2, 0])
+    np.testing.assert_allclose(z, [[0.1, 0.2], [0.3, 0.4]], rtol=1e-6)
+
+
+def test_library_path_works_with_subproc_vec_env(tmp_path):
+    env = PointGoalEnv()
+    library = make_tiny_library(env.observation_space, env.action_space)
+    path = library.save(tmp_path / "lib")
+    vec_env = make_vec_env(PointGoalEnv, n_envs=2, wrapper_class=SkillEnvWrapper, wrapper_kwargs=dict(library=str(path)),
+                           vec_env_cls=SubprocVecEnv, vec_env_kwargs=dict(start_method="spawn"))
+    try:
+        vec_env.reset()
+        _, rewards, _, infos = vec_env.step(np.array([[0, 0.0, 0.0], [1, 0.5, 0.5]], dtype=np.float32))
+        assert rewards.shape == (2,)
+        assert all(1 <= info["skill_steps"] <= 5 for info in infos)
+    finally:
+        vec_env.close()
