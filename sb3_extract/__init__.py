@@ -12,9 +12,15 @@ KITCHEN_TARGET_ENV_ID = "sb3_extract/KitchenMKBL-v0"
 
 
 def _register_envs() -> None:
-    # a string entry point keeps `import sb3_extract` free of the kitchen extra until the env is made
+    # a string entry point keeps `import sb3_extract` free of the kitchen extra until the env is made;
+    # gym.make's TimeLimit does the 280-step truncation, so `gym.make(id, max_episode_steps=n)` works
     if KITCHEN_TARGET_ENV_ID not in gym.registry:
-        gym.register(id=KITCHEN_TARGET_ENV_ID, entry_point="sb3_extract.envs.kitchen:KitchenTaskEnv")
+        gym.register(
+            id=KITCHEN_TARGET_ENV_ID,
+            entry_point="sb3_extract.envs.kitchen:KitchenTaskEnv",
+            max_episode_steps=280,
+            kwargs={"max_episode_steps": None},
+        )
 
 
 _register_envs()
