@@ -52,9 +52,8 @@ def test_smdp_discounts_by_hand(n_envs, dict_obs):
     assert samples.discounts is not None and samples.discounts.shape == (200, 1)
     obs = samples.observations["x"] if dict_obs else samples.observations
     seen = set()
-    for ident, reward, discount, done in zip(
-        obs[:, 0].tolist(), samples.rewards[:, 0].tolist(), samples.discounts[:, 0].tolist(), samples.dones[:, 0].tolist()
-    ):
+    columns = (obs, samples.rewards, samples.discounts, samples.dones)
+    for ident, reward, discount, done in zip(*(column[:, 0].tolist() for column in columns), strict=True):
         tau, _, discounted_return, terminal = expected[int(ident)]
         # e.g. tau = 3: reward 1 + 0.9 + 0.81 = 2.71, discount 0.9^3 = 0.729
         assert discount == pytest.approx(GAMMA**tau)
@@ -71,7 +70,7 @@ def test_plain_discount_when_not_smdp():
     expected = fill(buffer, 6, 1)
     samples = buffer.sample(50)
     assert th.allclose(samples.discounts, th.full((50, 1), GAMMA))
-    for ident, reward in zip(samples.observations[:, 0].tolist(), samples.rewards[:, 0].tolist()):
+    for ident, reward in zip(samples.observations[:, 0].tolist(), samples.rewards[:, 0].tolist(), strict=True):
         assert reward == pytest.approx(expected[int(ident)][1])  # undiscounted sum = tau
 
 
@@ -79,7 +78,7 @@ def test_timeouts_kept_terminal_when_not_handled():
     buffer = SkillReplayBuffer(10, OBS_SPACE, ACTION_SPACE, device="cpu", gamma=GAMMA, handle_timeout_termination=False)
     fill(buffer, 6, 1)
     samples = buffer.sample(100)
-    dones = {int(i): d for i, d in zip(samples.observations[:, 0].tolist(), samples.dones[:, 0].tolist())}
+    dones = {int(i): d for i, d in zip(samples.observations[:, 0].tolist(), samples.dones[:, 0].tolist(), strict=True)}
     assert dones[4] == 1.0 and dones[3] == 1.0
 
 

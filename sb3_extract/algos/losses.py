@@ -23,7 +23,9 @@ from torch.nn import functional as F
 
 def _check_shape(name: str, tensor: th.Tensor, shape: tuple[int | None, ...]) -> None:
     """Raise a ``ValueError`` unless ``tensor`` has ``shape`` (``None`` matches any size)."""
-    if tensor.dim() != len(shape) or any(want is not None and have != want for have, want in zip(tensor.shape, shape)):
+    if tensor.dim() != len(shape) or any(
+        want is not None and have != want for have, want in zip(tensor.shape, shape, strict=True)
+    ):
         expected = "(" + ", ".join("*" if want is None else str(want) for want in shape) + ")"
         raise ValueError(f"{name} must have shape {expected}, got {tuple(tensor.shape)}")
 

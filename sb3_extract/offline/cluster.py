@@ -38,6 +38,7 @@ __all__ = [
     "SkillClusterer",
     "compute_differences",
     "extract_skills",
+    "kmeans_plusplus",
     "median_filter",
     "segment",
 ]
@@ -225,7 +226,7 @@ def segment(labels: list[np.ndarray], config: ClusterConfig | None = None) -> li
         cuts = np.flatnonzero(lab[1:] != lab[:-1]) + 1
         starts = np.r_[0, cuts]
         ends = np.r_[cuts, len(lab)]
-        for start, end in zip(starts.tolist(), ends.tolist()):
+        for start, end in zip(starts.tolist(), ends.tolist(), strict=True):
             if end - start < config.min_segment_length:
                 n_short += 1
                 if config.short_segment_rule == "error":
@@ -240,6 +241,45 @@ def segment(labels: list[np.ndarray], config: ClusterConfig | None = None) -> li
         verb = "dropped" if config.short_segment_rule == "drop" else "kept"
         logger.info("%d segments shorter than %d steps %s.", n_short, config.min_segment_length, verb)
     return segments
+
+
+def _sq_distances(x: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """``||x_i - c_k||^2`` as ``(N, K)`` float32 via one matrix product (clipped at 0 against round-off)."""
+    d = x @ centres.T
+    d *= -2.0
+    d += np.einsum("nd,nd->n", x, x)[:, None]
+    d += np.einsum("kd,kd->k", centres, centres)[None, :]
+    return np.maximum(d, 0.0, out=d)
+
+
+def kmeans_plusplus(x: np.ndarray, k: int, rng: np.random.Generator, n_local_trials: int | None = None) -> np.ndarray:
+    """Greedy k-means++ seeding (Arthur & Vassilvitskii 2007) in float32.
+
+    Each new centre is the best of ``n_local_trials`` candidates drawn with probability proportional to
+    ``D(x)^2``, the squared distance to the nearest centre chosen so far ("best" = lowest resulting potential).
+
+    :param x: ``(N, D)`` data
+    :param k: number of centres
+    :param rng: random generator
+    :param n_local_trials: candidates per step, default ``2 + floor(ln k)``
+    :return: ``(k, D)`` float32 centres (rows of ``x``)
+    """
+    x = np.asarray(x, dtype=np.float32)
+    trials = n_local_trials or 2 + int(np.log(k))
+    centres = np.empty((k, x.shape[1]), dtype=np.float32)
+    centres[0] = x[rng.integers(len(x))]
+    closest = _sq_distances(x, centres[:1])[:, 0]
+    for c in range(1, k):
+        total = float(closest.sum(dtype=np.float64))
+        if total <= 0.0:  # every point already coincides with a centre
+            candidates = rng.integers(len(x), size=trials)
+        else:
+            candidates = rng.choice(len(x), size=trials, p=closest.astype(np.float64) / total)
+        candidate_d = np.minimum(closest[:, None], _sq_distances(x, x[candidates]))
+        best = int(candidate_d.sum(axis=0, dtype=np.float64).argmin())
+        centres[c] = x[candidates[best]]
+        closest = candidate_d[:, best]
+    return centres
 
 
 def _nearest_centre(features: np.ndarray, centres: np.ndarray, chunk: int = 16384) -> np.ndarray:
@@ -284,7 +324,8 @@ class SkillClusterer:
     def _features(self, embeddings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         _check_embeddings(embeddings, self.config.smoothing_window)
         features, duplicate = compute_differences(embeddings, self.config.diff)
-        if not np.all(np.isfinite(features)):
+        # cheap test first (a sum is non-finite if any entry is); the exact scan only to report where
+        if not np.isfinite(features.sum(dtype=np.float64)) and not np.all(np.isfinite(features)):
             row = int(np.flatnonzero(~np.isfinite(features).all(axis=1))[0])
             raise ValueError(f"Embeddings contain NaN/inf (first at stacked row {row}); check the dataset and embedder.")
         return features, duplicate
@@ -295,34 +336,46 @@ class SkillClusterer:
         :param embeddings: per trajectory ``(T_i, D)`` embeddings (not differences: they are taken here)
         """
         features, duplicate = self._features(embeddings)
-        train = features[~duplicate] if duplicate.any() else features
-        self._fit_features(train)
+        self._fit_features(features, duplicate)
         return self
 
-    def _fit_features(self, train: np.ndarray) -> None:
+    def _fit_features(self, features: np.ndarray, exclude: np.ndarray | None = None) -> None:
+        """Fit on ``features`` rows not flagged in ``exclude`` (zero sample weight, so no copy of a large array)."""
         from sklearn.cluster import KMeans, MiniBatchKMeans
 
         cfg = self.config
-        n = len(train)
+        weight = None if exclude is None or not exclude.any() else (~exclude).astype(np.float32)
+        n = len(features) if weight is None else int(weight.sum())
         if cfg.n_skills > n:
             raise ValueError(f"n_skills={cfg.n_skills} is larger than the number of frames to cluster ({n}).")
         # distinct rows are counted only for small data (sorting 10^5 x 2048 rows is not free)
+        train = features if weight is None else features[weight > 0]
         n_distinct = len(np.unique(train, axis=0)) if n <= 20_000 else n
         if cfg.n_skills > n_distinct:
             raise ValueError(f"n_skills={cfg.n_skills} is larger than the number of distinct frames ({n_distinct}).")
         use_minibatch = cfg.minibatch if cfg.minibatch is not None else n > cfg.minibatch_threshold
         start = time.perf_counter()
         if use_minibatch:
+            # MiniBatchKMeans semantics (n_init seedings scored on a subsample, one minibatch run from the best),
+            # but seeded by our float32 k-means++: sklearn's upcasts 2048-d distances to float64 and took most
+            # of the time at Kitchen scale
+            rng = np.random.default_rng(cfg.seed)
+            rows = np.arange(len(features)) if weight is None else np.flatnonzero(weight > 0)
+            init_size = min(len(rows), max(3 * cfg.batch_size, 10 * cfg.n_skills))
+            sample = features[np.sort(rng.choice(rows, size=init_size, replace=False))]
+            seeds = [kmeans_plusplus(sample, cfg.n_skills, rng) for _ in range(cfg.n_init)]
+            init = min(seeds, key=lambda c: float(_sq_distances(sample, c).min(axis=1).sum()))
             model: Any = MiniBatchKMeans(
                 n_clusters=cfg.n_skills,
-                n_init=cfg.n_init,
+                init=init,
+                n_init=1,
                 random_state=cfg.seed,
-                batch_size=min(cfg.batch_size, n),
+                batch_size=min(cfg.batch_size, len(features)),
                 max_iter=cfg.max_iter,
             )
         else:
             model = KMeans(n_clusters=cfg.n_skills, n_init=cfg.n_init, random_state=cfg.seed, max_iter=cfg.max_iter)
-        model.fit(train)
+        model.fit(features, sample_weight=weight)
         self.centres = np.asarray(model.cluster_centers_, dtype=np.float32)
         self.fit_info = {
             "algorithm": "MiniBatchKMeans" if use_minibatch else "KMeans",
@@ -476,7 +529,7 @@ def extract_skills(embeddings: list[np.ndarray], config: ClusterConfig | None = 
     timings["differences_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    clusterer._fit_features(features[~duplicate] if duplicate.any() else features)
+    clusterer._fit_features(features, duplicate)
     timings["kmeans_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -595,9 +595,7 @@ def load_hdf5(
                 if src in group:
                     value = np.asarray(group[src])
                     if len(value) != length:
-                        raise ValueError(
-                            f"{path}: demo {demo!r}, {src!r} has {len(value)} steps but 'actions' has {length}."
-                        )
+                        raise ValueError(f"{path}: demo {demo!r}, {src!r} has {len(value)} steps but 'actions' has {length}.")
                     optional[dst] = value.reshape(length, -1) if dst == "states" else value.reshape(length)
             trajectories.append(
                 Trajectory(
@@ -663,7 +661,7 @@ def _check_trajectory(traj: Trajectory, min_length: int, check_images: bool) -> 
     for key in ("observations", "actions", "rewards", "states"):
         value = getattr(traj, key)
         if value is not None and not np.all(np.isfinite(value)):
-            bad = int(np.flatnonzero(~np.isfinite(np.asarray(value).reshape(len(value), -1)).any(axis=1))[0])
+            bad = int(np.flatnonzero(~np.isfinite(np.asarray(value).reshape(len(value), -1)).all(axis=1))[0])
             return f"{key} contains NaN/inf (first at step {bad})"
     if check_images and traj.images is not None:
         images = traj.images
@@ -718,7 +716,7 @@ def validate(
     result = dataset if not bad else dataset.subset(kept)
     # dataset-level consistency on what is kept
     first = result[0]
-    for i, traj in zip(kept, result):
+    for i, traj in zip(kept, result, strict=True):
         for key in ("observations", "actions"):
             if getattr(traj, key).shape[1:] != getattr(first, key).shape[1:]:
                 raise ValueError(
@@ -733,4 +731,3 @@ def validate(
                 f"{tuple(traj.images.shape[1:])}, trajectory {kept[0]} has {tuple(first.images.shape[1:])}."
             )
     return result
-

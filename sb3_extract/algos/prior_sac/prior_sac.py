@@ -1,0 +1,525 @@
+"""PriorSAC: hybrid discrete-continuous SAC over skills, regularised toward a skill library's priors."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections import deque
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
+from stable_baselines3.common.env_util import is_wrapped
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq, TrainFrequencyUnit
+from stable_baselines3.common.utils import polyak_update, safe_mean, should_collect_more_steps
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_extract.algos.buffers import SKILL_STEPS_KEY, DictSkillReplayBuffer, SkillReplayBuffer, _SMDPDiscounts
+from sb3_extract.algos.losses import actor_loss, alpha_loss, critic_loss, critic_target, skill_expectation, soft_skill_value
+from sb3_extract.algos.prior_sac.policies import (
+    CnnSkillPolicy,
+    MultiInputSkillPolicy,
+    SkillCritic,
+    SkillDistribution,
+    SkillPolicy,
+    SkillPriorPair,
+    skill_storage_space,
+)
+from sb3_extract.envs.wrapper import SkillEnvWrapper
+from sb3_extract.library import SkillLibrary
+
+SelfPriorSAC = TypeVar("SelfPriorSAC", bound="PriorSAC")
+
+
+class EnvStepProgressBar(ProgressBarCallback):
+    """SB3's progress bar, advanced by environment steps (``num_timesteps``) instead of decisions."""
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self._last_timesteps = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        self.pbar.update(self.model.num_timesteps - self._last_timesteps)
+        self._last_timesteps = self.model.num_timesteps
+        return True
+
+
+class PriorSAC(OffPolicyAlgorithm):
+    """
+    Prior-regularised hybrid SAC over skills (EXTRACT, Zhang et al., CoRL 2024, https://arxiv.org/abs/2406.17768),
+    discrete-SAC style over the skill id (Christodoulou 2019, https://arxiv.org/abs/1910.07207) with one argument
+    per skill as in MAPLE (Nasiriany et al. 2022, https://arxiv.org/abs/2110.03655).
+
+    The env must be wrapped by :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper`: its action is a skill ``d`` and
+    an argument ``z`` that the library's frozen decoder runs for ``tau`` low-level steps. The policy
+    ``pi(d, z | s) = pi_d(d|s) pi_z(z|s,d)`` starts as a copy of the priors ``p_d``, ``p_z``; with
+    ``z_d ~ pi_z(.|s,d)`` sampled for every skill (``per_skill_args=True``) the soft value is the exact expectation
+
+    .. math::
+
+        V(s) = \\sum_d \\pi_d(d|s) [ \\min_i Q_{i,d}(s, z_d) - \\alpha_z KL(\\pi_z(.|s,d) \\| p_z(.|s,d)) ]
+               - \\alpha_d KL(\\pi_d(.|s) \\| p_d(.|s))
+
+    The actor minimises ``-V(s)``; each critic regresses ``Q_{i,d}(s, z)`` at the STORED ``(d, z)`` on
+    ``y = r + discount (1 - done) V'(s')`` (``V'`` with the target critics). Semi-MDP discounting (default):
+    ``r = sum_{t<tau} gamma^t r_t`` and ``discount = gamma^tau``; ``smdp=False`` uses the plain reward sum and
+    ``gamma`` per decision (the reference code). KLs are summed over argument dimensions.
+
+    ``total_timesteps``, ``learning_starts``, ``num_timesteps`` and ``time/fps`` count ENVIRONMENT steps (sum of
+    ``tau``); ``train_freq``, ``gradient_steps``, ``buffer_size`` and callbacks' ``n_calls`` count decisions.
+
+    :param policy: the policy model to use (``SkillPolicy``, ``CnnSkillPolicy``, ``MultiInputSkillPolicy``)
+    :param env: the environment, wrapped by ``SkillEnvWrapper`` (can be ``None`` when loading a model)
+    :param learning_rate: learning rate of Adam for actor, critics and ``alpha_z``
+    :param buffer_size: size of the replay buffer in decisions
+    :param learning_starts: number of ENV steps collected with the priors before learning starts
+    :param batch_size: minibatch size of each gradient update
+    :param tau: the soft update coefficient ("Polyak update", between 0 and 1)
+    :param gamma: the low-level discount factor (must equal the wrapper's when ``smdp=True``)
+    :param train_freq: update the model every ``train_freq`` decisions (or ``(n, "episode")``)
+    :param gradient_steps: gradient steps after each rollout (-1: as many as decisions collected)
+    :param replay_buffer_class: replay buffer class (default: ``SkillReplayBuffer`` / ``DictSkillReplayBuffer``)
+    :param replay_buffer_kwargs: keyword arguments of the replay buffer
+    :param optimize_memory_usage: memory-efficient replay buffer variant (see SB3)
+    :param alpha_d: weight of ``KL(pi_d || p_d)``
+    :param alpha_z: weight of ``KL(pi_z || p_z)``; ``"auto"`` (or ``"auto_<init>"``, default init 1.0) tunes it
+        toward ``target_kl`` (SPiRL style)
+    :param target_kl: target of the expected argument KL ``E_d KL_z,d`` when ``alpha_z`` is auto-tuned
+    :param per_skill_args: sample one argument for every skill and weight exactly (True), or one ``d ~ pi_d`` and its
+        argument for all critic heads (False, the paper's version)
+    :param smdp: semi-MDP discounting (see above)
+    :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
+    :param library: the skill library (a ``SkillLibrary`` or its path); default: the one of the env's wrapper
+    :param stats_window_size: window of episodes (and skills) averaged in the rollout logs
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments of the policy (e.g. ``net_arch`` of the critics)
+    :param verbose: verbosity level (0: none, 1: info, 2: debug)
+    :param seed: seed of the pseudo random generators
+    :param device: device on which the code runs
+    :param action_noise: not supported (exploration comes from the stochastic policy); must be None
+    :param _init_setup_model: whether to build the networks at construction
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "SkillPolicy": SkillPolicy,
+        "CnnSkillPolicy": CnnSkillPolicy,
+        "MultiInputSkillPolicy": MultiInputSkillPolicy,
+    }
+    policy: SkillPolicy
+    actor: SkillPriorPair
+    critic: SkillCritic
+    critic_target: SkillCritic
+
+    def __init__(
+        self,
+        policy: str | type[SkillPolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 50_000,
+        learning_starts: int = 1000,
+        batch_size: int = 256,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        alpha_d: float = 0.1,
+        alpha_z: float | str = 0.01,
+        target_kl: float = 5.0,
+        per_skill_args: bool = True,
+        smdp: bool = True,
+        target_update_interval: int = 1,
+        library: SkillLibrary | str | os.PathLike | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        action_noise: ActionNoise | None = None,
+        _init_setup_model: bool = True,
+    ):
+        if action_noise is not None:
+            raise ValueError("PriorSAC explores with its stochastic skill policy: action_noise is not supported")
+        if env is not None:
+            self._require_skill_env(env)
+        super().__init__(
+            policy=policy,
+            env=env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=None,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Dict,),
+            support_multi_env=True,
+        )
+        if float(alpha_d) < 0:
+            raise ValueError(f"alpha_d must be >= 0, got {alpha_d}")
+        self.alpha_d = float(alpha_d)
+        self.alpha_z = alpha_z
+        self.target_kl = float(target_kl)
+        self.per_skill_args = per_skill_args
+        self.smdp = smdp
+        self.target_update_interval = target_update_interval
+        self.library = library
+        self.library_path: str | None = None
+        self.log_alpha_z: th.Tensor | None = None
+        self.alpha_z_optimizer: th.optim.Adam | None = None
+        self.num_decisions = 0
+        self._skill_len_buffer: deque = deque(maxlen=stats_window_size)
+
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ set-up
+    @staticmethod
+    def _require_skill_env(env: GymEnv | str) -> None:
+        """Raise a ``ValueError`` unless every env is wrapped by ``SkillEnvWrapper`` (before SB3 sees its spaces)."""
+        if isinstance(env, VecEnv):
+            wrapped = all(env.env_is_wrapped(SkillEnvWrapper))
+        else:
+            wrapped = isinstance(env, gym.Env) and is_wrapped(env, SkillEnvWrapper)
+        if not wrapped:
+            raise ValueError(
+                "PriorSAC needs an env wrapped by sb3_extract.envs.wrapper.SkillEnvWrapper (skill actions), e.g. "
+                "SkillEnvWrapper(Monitor(gym.make(...)), library) or make_vec_env(..., wrapper_class=SkillEnvWrapper, "
+                f"wrapper_kwargs=dict(library=path)); got {env}"
+            )
+
+    def _check_env(self, env: VecEnv) -> None:
+        """The env must be a SkillEnvWrapper env whose discount agrees with ours under semi-MDP discounting."""
+        self._require_skill_env(env)
+        if self.smdp:
+            wrapper_gammas = env.get_attr("gamma")
+            if any(not np.isclose(float(g), self.gamma) for g in wrapper_gammas):
+                raise ValueError(
+                    f"SkillEnvWrapper computes discounted returns with gamma={wrapper_gammas[0]} but PriorSAC uses "
+                    f"gamma={self.gamma}: pass SkillEnvWrapper(..., gamma={self.gamma}) or smdp=False"
+                )
+
+    def _resolve_library(self) -> SkillLibrary:
+        """The library: the explicit ``library=`` argument, else the env's, else the path saved with the model."""
+        library = self.library
+        if isinstance(library, (str, os.PathLike)):
+            library = SkillLibrary.load(library, device="cpu")
+        elif library is None and self.env is not None:
+            library = self.env.get_attr("library", indices=[0])[0]
+        elif library is None and self.library_path is not None:
+            library = SkillLibrary.load(self.library_path, device="cpu")
+        if not isinstance(library, SkillLibrary):
+            raise ValueError(
+                "PriorSAC has no skill library: pass an env wrapped by SkillEnvWrapper, or library=<SkillLibrary or "
+                "path> (to PriorSAC.load as well when the model was saved with an in-memory library)"
+            )
+        return library
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        if self.env is not None:
+            self._check_env(self.env)
+        self.library = self._resolve_library()
+        if self.library.path is not None:
+            self.library_path = self.library.path
+        # the env speaks Dict(skill, arg); policy and buffer use the flat storage space [d, z]
+        self.storage_action_space = skill_storage_space(self.library)
+        expected_env_space = spaces.Dict(
+            {
+                "skill": spaces.Discrete(self.library.n_skills),
+                "arg": spaces.Box(-self.library.z_max, self.library.z_max, (self.library.z_dim,), dtype=np.float32),
+            }
+        )
+        if self.action_space != expected_env_space:
+            raise ValueError(
+                f"The env's action space {self.action_space} does not match the skill library "
+                f"({self.library.n_skills} skills, z_dim={self.library.z_dim}): use the library the env is wrapped with"
+            )
+
+        if self.replay_buffer_class is None:
+            obs_is_dict = isinstance(self.observation_space, spaces.Dict)
+            self.replay_buffer_class = DictSkillReplayBuffer if obs_is_dict else SkillReplayBuffer
+        if self.replay_buffer is None:
+            buffer_kwargs = dict(self.replay_buffer_kwargs)
+            if issubclass(self.replay_buffer_class, _SMDPDiscounts):
+                buffer_kwargs.setdefault("gamma", self.gamma)
+                buffer_kwargs.setdefault("smdp", self.smdp)
+            self.replay_buffer = self.replay_buffer_class(
+                self.buffer_size,
+                self.observation_space,
+                self.storage_action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                optimize_memory_usage=self.optimize_memory_usage,
+                **buffer_kwargs,
+            )
+
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space,
+            self.storage_action_space,
+            self.lr_schedule,
+            library=self.library,
+            **self.policy_kwargs,
+        )
+        self.policy = self.policy.to(self.device)
+        self._convert_train_freq()
+        self._create_aliases()
+
+        if isinstance(self.alpha_z, str):
+            if not self.alpha_z.startswith("auto"):
+                raise ValueError(f"alpha_z must be a float, 'auto' or 'auto_<initial value>', got {self.alpha_z!r}")
+            init_value = float(self.alpha_z.split("_")[1]) if "_" in self.alpha_z else 1.0
+            if init_value <= 0:
+                raise ValueError(f"The initial value of alpha_z must be > 0, got {init_value}")
+            self.log_alpha_z = th.log(th.full((1,), init_value, device=self.device)).requires_grad_(True)
+            self.alpha_z_optimizer = th.optim.Adam([self.log_alpha_z], lr=self.lr_schedule(1))
+        else:
+            if float(self.alpha_z) < 0:
+                raise ValueError(f"alpha_z must be >= 0, got {self.alpha_z}")
+            self.alpha_z_tensor = th.tensor(float(self.alpha_z), device=self.device)
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.critic = self.policy.critic
+        self.critic_target = self.policy.critic_target
+
+    # ------------------------------------------------------------------ update
+    def _min_q(self, critic: SkillCritic, obs: Any, dist: SkillDistribution, single_skill: bool) -> th.Tensor:
+        """``min_i Q_{i,d}(s, z_d)`` (B, K) with ``z_d ~ pi_z(.|s,d)``: one argument per skill, or one for all heads."""
+        if single_skill:
+            q_values = critic(obs, dist.rsample_arg(dist.sample_skills()))
+        else:
+            q_values = critic.per_skill(obs, dist.rsample_args())
+        return th.stack(q_values, dim=0).min(dim=0).values
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.alpha_z_optimizer is not None:
+            optimizers.append(self.alpha_z_optimizer)
+        self._update_learning_rate(optimizers)
+
+        actor_losses, critic_losses, kl_skills, kl_args, alpha_zs = [], [], [], [], []
+        single_skill = not self.per_skill_args
+        for gradient_step in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            discounts = data.discounts if data.discounts is not None else self.gamma
+            skills = data.actions[:, 0].round().long()
+            args = data.actions[:, 1:]
+
+            # pi(.|s) and the KLs to the frozen priors: KL_d (B,), KL_z (B, K)
+            dist = self.actor(data.observations)
+            with th.no_grad():
+                prior = self.policy.prior(data.observations)
+            kl_skill, kl_arg = dist.kl(prior)
+            expected_kl_arg = skill_expectation(dist.probs.detach(), kl_arg.detach())
+
+            # alpha_z toward the target divergence (SPiRL): L = -log(alpha) (E_d KL_z,d - target)
+            if self.alpha_z_optimizer is not None and self.log_alpha_z is not None:
+                alpha_z = th.exp(self.log_alpha_z.detach()).squeeze()
+                loss_alpha = alpha_loss(self.log_alpha_z, expected_kl_arg, self.target_kl)
+                self.alpha_z_optimizer.zero_grad()
+                loss_alpha.backward()
+                self.alpha_z_optimizer.step()
+            else:
+                alpha_z = self.alpha_z_tensor
+            alpha_zs.append(alpha_z.item())
+
+            # critic target y = r + discount (1 - done) V'(s'), V' with the target critics
+            with th.no_grad():
+                next_dist = self.actor(data.next_observations)
+                next_kl_skill, next_kl_arg = next_dist.kl(self.policy.prior(data.next_observations))
+                next_q = self._min_q(self.critic_target, data.next_observations, next_dist, single_skill)
+                next_values = soft_skill_value(next_dist.logits, next_q, next_kl_arg, next_kl_skill, self.alpha_d, alpha_z)
+                targets = critic_target(data.rewards, data.dones, discounts, next_values)
+
+            # critic loss on the head of the STORED skill, at the stored argument
+            loss_q = critic_loss(self.critic(data.observations, args), skills, targets)
+            self.critic.optimizer.zero_grad()
+            loss_q.backward()
+            self.critic.optimizer.step()
+
+            # actor loss sum_d pi_d [ -min_i Q_i,d(s, z_d) + alpha_z KL_z,d ] + alpha_d KL_d (critics frozen here)
+            self.critic.requires_grad_(False)
+            q_pi = self._min_q(self.critic, data.observations, dist, single_skill)
+            loss_pi = actor_loss(dist.logits, q_pi, kl_arg, kl_skill, self.alpha_d, alpha_z)
+            self.critic.requires_grad_(True)
+            self.actor.optimizer.zero_grad()
+            loss_pi.backward()
+            self.actor.optimizer.step()
+
+            if gradient_step % self.target_update_interval == 0:
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+
+            critic_losses.append(loss_q.item())
+            actor_losses.append(loss_pi.item())
+            kl_skills.append(kl_skill.mean().item())
+            kl_args.append(expected_kl_arg.mean().item())
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/actor_loss", np.mean(actor_losses))
+        self.logger.record("train/critic_loss", np.mean(critic_losses))
+        self.logger.record("train/kl_skill", np.mean(kl_skills))
+        self.logger.record("train/kl_arg", np.mean(kl_args))
+        self.logger.record("train/alpha_z", np.mean(alpha_zs))
+        self.logger.record("train/alpha_d", self.alpha_d)
+
+    # ------------------------------------------------------------------ rollouts (env steps, not decisions)
+    def learn(
+        self: SelfPriorSAC,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "PriorSAC",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfPriorSAC:
+        """Train for ``total_timesteps`` ENVIRONMENT steps (sum of the skills' lengths); see ``OffPolicyAlgorithm``."""
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        # as SB3's, with a progress bar that counts environment steps
+        if isinstance(callback, list):
+            callback = CallbackList(callback)
+        if not isinstance(callback, BaseCallback):
+            callback = ConvertCallback(callback)
+        if progress_bar:
+            callback = CallbackList([callback, EnvStepProgressBar()])
+        callback.init_callback(self)
+        return callback
+
+    def _sample_action(
+        self,
+        learning_starts: int,
+        action_noise: ActionNoise | None = None,
+        n_envs: int = 1,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Flat actions ``[d, z]`` (n_envs, 1 + Z) for the env and the buffer: from the priors during warm-up."""
+        assert self._last_obs is not None, "self._last_obs was not set"
+        if self.num_timesteps < learning_starts:
+            action = self.policy.predict_prior(self._last_obs)
+        else:
+            action, _ = self.predict(self._last_obs, deterministic=False)
+        return action, action
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """
+        Collect ``train_freq`` decisions (or episodes) into the replay buffer. Unlike SB3's loop, ``num_timesteps``
+        advances by the environment steps each skill took (``info["skill_steps"]``), so schedules, ``learn``'s
+        budget, ``time/fps`` and the progress bar are in environment steps.
+
+        :return: the number of decisions collected (used for ``gradient_steps=-1``), episodes, and whether to go on
+        """
+        if not isinstance(env, VecEnv):
+            raise TypeError("collect_rollouts needs a VecEnv")
+        if env.num_envs > 1 and train_freq.unit != TrainFrequencyUnit.STEP:
+            raise ValueError("With several envs, train_freq must count steps (decisions), not episodes")
+        self.policy.set_training_mode(False)
+        n_decisions = n_episodes = 0
+        callback.on_rollout_start()
+        while should_collect_more_steps(train_freq, n_decisions, n_episodes):
+            actions, buffer_actions = self._sample_action(learning_starts, action_noise, env.num_envs)
+            new_obs, rewards, dones, infos = env.step(actions)
+
+            skill_steps = [int(info.get(SKILL_STEPS_KEY, 1)) for info in infos]
+            self._skill_len_buffer.extend(skill_steps)
+            self.num_timesteps += sum(skill_steps)
+            self.num_decisions += env.num_envs
+            n_decisions += 1
+
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return RolloutReturn(n_decisions * env.num_envs, n_episodes, continue_training=False)
+
+            self._update_info_buffer(infos, dones)
+            self._store_transition(replay_buffer, buffer_actions, new_obs, rewards, dones, infos)  # type: ignore[arg-type]
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+            self._on_step()
+
+            n_done = int(np.sum(dones))
+            for _ in range(n_done):
+                n_episodes += 1
+                self._episode_num += 1
+                if log_interval is not None and self._episode_num % log_interval == 0:
+                    self.dump_logs()
+        callback.on_rollout_end()
+        return RolloutReturn(n_decisions * env.num_envs, n_episodes, continue_training=True)
+
+    def dump_logs(self) -> None:
+        self.logger.record("time/env_steps", self.num_timesteps)
+        self.logger.record("time/decisions", self.num_decisions)
+        if len(self._skill_len_buffer) > 0:
+            self.logger.record("rollout/skill_length", safe_mean(list(self._skill_len_buffer)))
+        super().dump_logs()
+
+    # ------------------------------------------------------------------ save / load
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        self._require_skill_env(env)
+        super().set_env(env, force_reset=force_reset)
+        assert self.env is not None
+        self._check_env(self.env)
+
+    def save(
+        self,
+        path: str | os.PathLike | Any,
+        exclude: list[str] | None = None,
+        include: list[str] | None = None,
+    ) -> None:
+        """Save the model (without the skill library, which stays its own artifact; its path is stored)."""
+        if self.library_path is None:
+            warnings.warn(
+                "The skill library was never saved: PriorSAC.load will need library=... or an env wrapped with it. "
+                "Call library.save(path) first to store its path with the model.",
+                stacklevel=2,
+            )
+        super().save(path, exclude=exclude, include=include)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "library"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]
+        if self.alpha_z_optimizer is not None:
+            state_dicts.append("alpha_z_optimizer")
+            return state_dicts, ["log_alpha_z"]
+        return state_dicts, ["alpha_z_tensor"]

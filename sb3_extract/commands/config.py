@@ -1,0 +1,139 @@
+"""Command-line options built from frozen dataclasses, with an optional YAML file of the same keys.
+
+Every field of the dataclasses a command uses becomes a flag ``--field-name`` (booleans get ``--x/--no-x``;
+``None`` is spelled ``none``; dict and list fields take YAML/JSON text such as ``'{checkpoint: r3m.pt}'``).
+Values are resolved as: dataclass default < ``--config file.yaml`` < explicit flags. Unknown YAML keys raise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+_MISSING = dataclasses.MISSING
+
+
+def _field_help(cls: type, name: str) -> str:
+    # field docstrings are not kept at run time: read them from the class source (best effort)
+    import inspect
+
+    for klass in cls.__mro__:  # inherited fields carry their docstring in the base class
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            lines = inspect.getsource(klass).splitlines()
+        except (OSError, TypeError):
+            continue
+        for i, line in enumerate(lines):
+            if line.strip().startswith(f"{name}:") and i + 1 < len(lines):
+                doc = lines[i + 1].strip()
+                if doc.startswith('"""'):
+                    return doc.strip('"').strip()
+    return ""
+
+
+def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
+    args = typing.get_args(tp)
+    origin = typing.get_origin(tp)
+    if (origin is typing.Union or origin is types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return (rest[0] if len(rest) == 1 else Any), True
+    return tp, False
+
+
+def _parser_for(tp: Any, optional: bool, name: str):
+    base = typing.get_origin(tp) or tp
+
+    def parse(text: str) -> Any:
+        if optional and text.lower() in ("none", "null"):
+            return None
+        if base is bool:
+            lowered = text.lower()
+            if lowered in ("1", "true", "yes", "on"):
+                return True
+            if lowered in ("0", "false", "no", "off"):
+                return False
+            raise argparse.ArgumentTypeError(f"--{name}: expected true/false, got {text!r}")
+        if base in (int, float, str):
+            try:
+                return base(text)
+            except ValueError as error:
+                raise argparse.ArgumentTypeError(f"--{name}: {error}") from error
+        try:
+            return yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise argparse.ArgumentTypeError(f"--{name}: not valid YAML/JSON: {error}") from error
+
+    return parse
+
+
+def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
+    """Add one flag per field of the dataclass ``cls`` (default ``SUPPRESS``, so only explicit flags are seen)."""
+    hints = typing.get_type_hints(cls)
+    group = parser.add_argument_group(cls.__name__)
+    for field in dataclasses.fields(cls):
+        if field.name in skip:
+            continue
+        tp, optional = _unwrap_optional(hints[field.name])
+        flag = "--" + field.name.replace("_", "-")
+        help_text = _field_help(cls, field.name)
+        default = field.default if field.default is not _MISSING else None
+        if field.default is _MISSING and field.default_factory is not _MISSING:  # type: ignore[misc]
+            default = field.default_factory()  # type: ignore[misc]
+        help_text = f"{help_text} (default: {default!r})" if field.default is not _MISSING or default else help_text
+        if tp is bool and not optional:
+            group.add_argument(flag, dest=field.name, action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS,
+                               help=help_text)
+        else:
+            group.add_argument(flag, dest=field.name, type=_parser_for(tp, optional, flag[2:]), default=argparse.SUPPRESS,
+                               metavar=field.name.upper(), help=help_text)
+
+
+def load_yaml_config(path: str | Path | None) -> dict[str, Any]:
+    """Read a YAML mapping of option names (``snake_case`` or ``kebab-case``) to values."""
+    if path is None:
+        return {}
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"Config file {file} does not exist")
+    try:
+        data = yaml.safe_load(file.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ValueError(f"Config file {file} is not valid YAML: {error}") from error
+    if not isinstance(data, dict):
+        raise ValueError(f"Config file {file} must hold a mapping of option names to values, got {type(data).__name__}")
+    return {str(key).replace("-", "_"): value for key, value in data.items()}
+
+
+def resolve(args: argparse.Namespace, classes: list[type], yaml_values: dict[str, Any]) -> list[Any]:
+    """Instances of ``classes`` from defaults, YAML values and explicit flags (in rising priority).
+
+    :raises ValueError: on YAML keys that no class has, or on required fields given nowhere
+    """
+    known: dict[str, type] = {}
+    for cls in classes:
+        for field in dataclasses.fields(cls):
+            known.setdefault(field.name, cls)
+    unknown = sorted(set(yaml_values) - set(known))
+    if unknown:
+        raise ValueError(f"Unknown config keys {unknown}; valid keys are {sorted(known)}")
+    given = {**yaml_values, **{k: v for k, v in vars(args).items() if k in known}}
+    instances = []
+    for cls in classes:
+        names = {f.name for f in dataclasses.fields(cls)}
+        values = {k: v for k, v in given.items() if k in names}
+        missing = [f.name for f in dataclasses.fields(cls)
+                   if f.name not in values and f.default is _MISSING and f.default_factory is _MISSING]  # type: ignore[misc]
+        if missing:
+            raise ValueError(f"Missing required option(s) {', '.join('--' + m.replace('_', '-') for m in missing)}")
+        try:
+            instances.append(cls(**values))
+        except TypeError as error:
+            raise ValueError(f"Invalid options for {cls.__name__}: {error}") from error
+    return instances

@@ -1,0 +1,89 @@
+"""``sb3-extract pretrain``: an extraction folder + its dataset -> a pretrained skill library."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_extract.commands.common import add_config_argument, open_dataset
+from sb3_extract.commands.config import add_dataclass_arguments, load_yaml_config, resolve
+from sb3_extract.offline.pretrain import PretrainConfig
+
+NAME = "pretrain"
+HELP = "Pretrain the skill VAE and priors on an extraction; write <out>/library (resumable with --resume)."
+
+
+@dataclass(frozen=True)
+class PretrainOptions:
+    """Inputs and outputs of ``sb3-extract pretrain`` (training options are :class:`PretrainConfig`'s)."""
+
+    extraction: str
+    """Folder written by `sb3-extract extract`."""
+    out: str
+    """Run folder: library/, checkpoints/, tensorboard/, history.json."""
+    dataset: str | None = None
+    """Dataset the extraction was made from (default: the one recorded in the extraction)."""
+    dataset_kwargs: dict[str, Any] | None = None
+    """Dataset loader options (default: the recorded ones)."""
+    resume: bool = False
+    """Continue an interrupted run from its last checkpoint in --out."""
+    language_embeddings: str | None = None
+    """.npy file of (n_trajectories, D) instruction embeddings for language-conditioned priors."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    add_dataclass_arguments(parser, PretrainOptions)
+    add_dataclass_arguments(parser, PretrainConfig)
+
+
+def load_language(path: str | None) -> np.ndarray | None:
+    if path is None:
+        return None
+    file = Path(path).expanduser()
+    if not file.is_file():
+        raise FileNotFoundError(f"No language embeddings file {file}")
+    return np.load(file, allow_pickle=False)
+
+
+def dataset_for_extraction(meta: dict[str, Any], spec: str | None, kwargs: dict[str, Any] | None, labels: list) -> Any:
+    """Load the extraction's dataset and keep the trajectories the extraction kept (checked against its labels)."""
+    recorded = meta.get("dataset", {})
+    dataset, resolved = open_dataset(spec or recorded.get("spec"), recorded.get("kwargs", {}) if kwargs is None else kwargs)
+    kept = meta.get("kept_trajectories", list(range(len(dataset))))
+    if kept and max(kept) >= len(dataset):
+        raise ValueError(f"Dataset {resolved} has {len(dataset)} trajectories, the extraction refers to trajectory {max(kept)}")
+    dataset = dataset.subset(kept) if len(kept) != len(dataset) else dataset
+    lengths = [len(t) for t in dataset]
+    if lengths != [len(lab) for lab in labels]:
+        raise ValueError(
+            f"Dataset {resolved} does not match the extraction (trajectory lengths differ): "
+            "pass the --dataset the extraction was made from."
+        )
+    return dataset
+
+
+def run(args: argparse.Namespace) -> int:
+    from sb3_extract.offline.extraction_io import load_extraction
+    from sb3_extract.offline.pretrain import LIBRARY_DIR, pretrain_library
+
+    options, config = resolve(args, [PretrainOptions, PretrainConfig], load_yaml_config(args.config))
+    extraction, meta = load_extraction(Path(options.extraction).expanduser())
+    dataset = dataset_for_extraction(meta, options.dataset, options.dataset_kwargs, extraction.labels)
+    library = pretrain_library(
+        dataset,
+        extraction,
+        config,
+        Path(options.out).expanduser(),
+        language_embeddings=load_language(options.language_embeddings),
+        embedder=meta.get("embedder"),
+        resume=options.resume,
+    )
+    losses = library.stats["pretrain"]["final_losses"]
+    print(f"Pretrained {library!r}; final losses " + ", ".join(f"{k}={v:.4f}" for k, v in sorted(losses.items())))
+    print(f"Library: {Path(options.out).expanduser() / LIBRARY_DIR}")
+    return 0

@@ -1,0 +1,207 @@
+"""The scripted kitchen expert: runs subtask plans one after another through the Cartesian controller."""
+
+from __future__ import annotations
+
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from sb3_extract.envs.experts.controller import CartesianController
+from sb3_extract.envs.experts.plans import PLANNERS, PlanParams, Waypoint, plan_kettle
+from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done, validate_tasks
+
+#: arm joints perturbed at the start (+-rad) and kettle xy perturbation (+-m) used for robustness and variety
+ARM_PERTURBATION = 0.1
+KETTLE_PERTURBATION = 0.02
+
+
+def _kitchen_env(env: Any) -> KitchenTaskEnv:
+    base = getattr(env, "unwrapped", env)
+    if not isinstance(base, KitchenTaskEnv):
+        raise ValueError(f"The kitchen expert needs a KitchenTaskEnv (possibly wrapped), got {type(base).__name__}")
+    return base
+
+
+def perturb_start(env: Any, rng: np.random.Generator, arm: float = ARM_PERTURBATION, kettle: float = KETTLE_PERTURBATION) -> Any:
+    """
+    Perturb the kitchen's (otherwise fixed) start: arm joints by ``U(-arm, arm)`` rad, the kettle's xy by
+    ``U(-kettle, kettle)`` m, velocities zeroed. Call right after ``reset``.
+
+    :param env: a :class:`KitchenTaskEnv`, possibly wrapped
+    :param rng: random generator
+    :param arm: arm joint perturbation (rad)
+    :param kettle: kettle position perturbation (m)
+    :return: the new observation of the unwrapped env
+    """
+    base = _kitchen_env(env)
+    model, data = base.model, base.data
+    qpos = data.qpos.copy()
+    lo, hi = model.jnt_range[:7, 0], model.jnt_range[:7, 1]
+    # the start posture is just past joint 2's limit: perturb, then keep inside the limits
+    qpos[:7] = np.clip(qpos[:7] + rng.uniform(-arm, arm, 7), lo, hi)
+    qpos[23:25] += rng.uniform(-kettle, kettle, 2)
+    qvel = np.zeros_like(data.qvel)
+    base.kitchen.robot_env.set_state(qpos, qvel)
+    return base.observe()
+
+
+class KitchenExpert:
+    """
+    Scripted demonstrator for a sequence of kitchen subtasks.
+
+    Each subtask is a waypoint plan (:mod:`sb3_extract.envs.experts.plans`) followed by a 6-D damped-least-squares
+    controller. A plan that ends without its subtask done is run again (up to ``retries`` times). Variation for datasets
+    comes from random plan parameters (``variation``) and Gaussian action noise (``action_noise``).
+
+    :param env: a :class:`KitchenTaskEnv`, possibly wrapped (the expert reads its simulator)
+    :param tasks: subtasks to do, in order
+    :param rng: random generator (``None``: a fixed seed 0)
+    :param variation: scale of the plan randomisation (0: nominal plans)
+    :param action_noise: standard deviation of the Gaussian noise added to actions (before clipping)
+    :param retries: how many times a failed subtask plan is restarted
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        tasks: Sequence[str],
+        rng: Optional[np.random.Generator] = None,
+        variation: float = 1.0,
+        action_noise: float = 0.0,
+        retries: int = 2,
+    ) -> None:
+        self.env = _kitchen_env(env)
+        self.tasks = validate_tasks(tasks)
+        self.rng = np.random.default_rng(0) if rng is None else rng
+        self.variation = float(variation)
+        self.action_noise = float(action_noise)
+        self.retries = int(retries)
+        self.controller = CartesianController(
+            self.env.model, self.env.data, joint_limits=self.env.kitchen.robot_env.robot_pos_bound[:7]
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Start again from the first subtask (call after the env's reset)."""
+        self.task_index = 0
+        self._plan: list[Waypoint] = []
+        self._phase = 0
+        self._phase_steps = 0
+        self._attempts = 0
+        self.finished = False
+
+    @property
+    def current_task(self) -> Optional[str]:
+        """The subtask being worked on (``None`` when all are done)."""
+        return None if self.task_index >= len(self.tasks) else self.tasks[self.task_index]
+
+    @property
+    def current_phase(self) -> str:
+        """Name of the active plan phase."""
+        return self._plan[self._phase].name if self._phase < len(self._plan) else ""
+
+    def _new_plan(self) -> None:
+        task = self.tasks[self.task_index]
+        params = PlanParams.sample(self.rng, self.variation)
+        model, data, site = self.env.model, self.env.data, self.controller.site_id
+        if task == "kettle":
+            self._plan = plan_kettle(model, data, params, site, rng=self.rng if self.variation > 0 else None)
+        else:
+            self._plan = PLANNERS[task](model, data, params, site)
+        self._phase = 0
+        self._phase_steps = 0
+
+    def _phase_finished(self, wp: Waypoint, pos: np.ndarray, rot: np.ndarray) -> bool:
+        if self._phase_steps >= wp.max_steps:
+            return True
+        if self._phase_steps < wp.min_steps:
+            return False
+        if wp.until is not None:
+            return bool(wp.until(self.env.data))
+        err_p, err_r = self.controller.pose_error(pos, rot)
+        return err_p < wp.tol and err_r < 10 * wp.tol
+
+    def _advance_task(self) -> None:
+        self.task_index += 1
+        self._plan = []
+        self._attempts = 0
+        if self.task_index >= len(self.tasks):
+            self.finished = True
+
+    def act(self, observation: Optional[np.ndarray] = None) -> np.ndarray:
+        """
+        The next action.
+
+        :param observation: ignored (the expert reads the simulator; the env's latest joint reading is used)
+        :return: action in [-1, 1]^9
+        """
+        data = self.env.data
+        while True:
+            if self.finished:
+                # everything done: hold still with the fingers open
+                pos, rot = self.controller.position, self.controller.rotation
+                return self.controller.action(self.env.state_observation, pos, rot, 1.0)
+            if not self._plan:
+                self._new_plan()
+            if self._phase >= len(self._plan):
+                if subtask_done(data.qpos, self.tasks[self.task_index]) or self._attempts >= self.retries:
+                    self._advance_task()
+                else:
+                    self._attempts += 1
+                    self._plan = []
+                continue
+            wp = self._plan[self._phase]
+            pos, rot = wp.pose(data)
+            if self._phase_finished(wp, pos, rot):
+                self._phase += 1
+                self._phase_steps = 0
+                continue
+            break
+        self._phase_steps += 1
+        action = self.controller.action(self.env.state_observation, pos, rot, wp.gripper, speed=wp.speed)
+        if self.action_noise > 0:
+            action = np.clip(action + self.rng.normal(0.0, self.action_noise, action.shape), -1.0, 1.0)
+        return action
+
+
+def run_expert(
+    env: Any,
+    tasks: Sequence[str],
+    seed: int,
+    max_steps: int = 280,
+    perturb: bool = True,
+    variation: float = 1.0,
+    action_noise: float = 0.0,
+) -> dict[str, Any]:
+    """
+    Roll out the expert on ``tasks`` once.
+
+    :param env: a :class:`KitchenTaskEnv` (its own ``tasks`` define the reward)
+    :param tasks: the order the expert follows
+    :param seed: seeds the env's reset, the start perturbation and the expert
+    :param max_steps: step budget
+    :param perturb: apply :func:`perturb_start`
+    :param variation: plan randomisation scale
+    :param action_noise: Gaussian action noise
+    :return: ``{"return", "steps", "done": [subtasks done at the end], "success": all of tasks done}``
+    """
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    if perturb:
+        perturb_start(env, rng)
+    base = _kitchen_env(env)
+    expert = KitchenExpert(env, tasks, rng=rng, variation=variation, action_noise=action_noise)
+    total, steps = 0.0, 0
+    first_done: dict[str, int] = {}
+    for steps in range(1, max_steps + 1):
+        _, reward, terminated, truncated, _ = env.step(expert.act())
+        total += float(reward)
+        for t in tasks:
+            # completion is latched, as in gymnasium-robotics (remove_task_when_completed)
+            if t not in first_done and subtask_done(base.data.qpos, t):
+                first_done[t] = steps
+        if expert.finished or terminated or truncated:
+            break
+    done = [t for t in tasks if t in first_done]
+    in_order = all(first_done[a] <= first_done[b] for a, b in zip(done, done[1:]))
+    return {"return": total, "steps": steps, "done": done, "success": len(done) == len(tasks) and in_order}

@@ -1,0 +1,306 @@
+"""Waypoint plans for the seven kitchen subtasks, relative to the handle sites of the model.
+
+A plan is a list of :class:`Waypoint`; each waypoint gives the end-effector pose as a function of the current
+simulator state (so articulation follows the door or knob as it moves: the target is always a little ahead of the
+joint's present angle), a gripper opening, a speed and the condition to move on. Randomisation (offsets, speeds,
+goal overshoot) comes from :class:`PlanParams`, drawn once per skill.
+
+Finger geometry used below: the pads span -0.014..+0.046 m along the approach axis from the ``end_effector``
+site, so a bar grasped ``GRASP_DEPTH`` ahead of the site sits between the pads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+import mujoco
+import numpy as np
+
+from sb3_extract.envs.experts.controller import gripper_rotation, rot_z
+
+GRASP_DEPTH = 0.025
+#: pre-grasp stand-off along the approach axis (m)
+STANDOFF = 0.12
+
+PoseFn = Callable[[Any], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class Waypoint:
+    """
+    One phase of a plan.
+
+    :param name: label (for debugging and tests)
+    :param pose: ``data -> (position, rotation)`` target of the end effector, evaluated every step
+    :param gripper: finger opening in [0, 1]
+    :param speed: largest end-effector speed (m/s)
+    :param tol: position tolerance (m) to finish the phase (with orientation within ``10 * tol`` rad)
+    :param max_steps: the phase ends after this many steps in any case
+    :param min_steps: the phase lasts at least this many steps (gripper closing)
+    :param until: optional ``data -> bool``; when given, the phase ends when it is true (not on reaching the pose)
+    """
+
+    name: str
+    pose: PoseFn
+    gripper: float
+    speed: float
+    tol: float = 0.01
+    max_steps: int = 40
+    min_steps: int = 0
+    until: Optional[Callable[[Any], bool]] = None
+
+
+@dataclass
+class PlanParams:
+    """Random variation of one skill execution (all zero / one: the nominal plan)."""
+
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    speed_scale: float = 1.0
+    goal_scale: float = 1.0
+    standoff: float = STANDOFF
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator, scale: float = 1.0) -> "PlanParams":
+        """
+        :param rng: random generator
+        :param scale: 0 for the nominal plan, 1 for the dataset's variation
+        """
+        return cls(
+            offset=rng.uniform(-1.0, 1.0, 3) * np.array([0.004, 0.004, 0.006]) * scale,
+            speed_scale=float(np.exp(rng.uniform(-0.3, 0.3) * scale)),
+            goal_scale=float(1.0 + rng.uniform(0.0, 0.15) * scale),
+            standoff=STANDOFF + float(rng.uniform(-0.03, 0.03) * scale),
+        )
+
+
+def _site(data: Any, name: str) -> np.ndarray:
+    return data.site(name).xpos.copy()
+
+
+def _fixed(pos: np.ndarray, rot: np.ndarray) -> PoseFn:
+    pos, rot = np.array(pos, dtype=np.float64), np.array(rot, dtype=np.float64)
+    return lambda data: (pos, rot)
+
+
+def _joint_anchor(model: Any, data: Any, joint: str) -> np.ndarray:
+    return data.xanchor[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)].copy()
+
+
+def _approach(
+    model: Any, data: Any, handle: np.ndarray, rot: np.ndarray, p: PlanParams, gripper: float, shift: np.ndarray | None = None
+) -> list[Waypoint]:
+    # stand off on the approach axis, then slide in so that the handle sits between the pads
+    axis = rot[:, 2]
+    shift = np.zeros(3) if shift is None else shift
+    grasp = handle - GRASP_DEPTH * axis + p.offset + shift
+    pre = handle - p.standoff * axis + p.offset + shift
+    s = p.speed_scale
+    return [
+        Waypoint("pre", _fixed(pre, rot), gripper=gripper, speed=0.6 * s, tol=0.015, max_steps=45),
+        Waypoint("approach", _fixed(grasp, rot), gripper=gripper, speed=0.25 * s, tol=0.006, max_steps=30),
+    ]
+
+
+def _retreat(data: Any, site_id: int, rot: np.ndarray, distance: float, speed: float, lift: float = 0.0) -> Waypoint:
+    # back off along the approach axis from wherever the hand is when this phase starts
+    state: dict[str, np.ndarray] = {}
+
+    def pose(d: Any) -> tuple[np.ndarray, np.ndarray]:
+        if "pos" not in state:
+            here = d.site_xpos[site_id].copy()
+            axis = d.site_xmat[site_id].reshape(3, 3)[:, 2].copy()
+            state["pos"] = here - distance * axis + np.array([0.0, 0.0, lift])
+            state["rot"] = d.site_xmat[site_id].reshape(3, 3).copy()
+        return state["pos"], state["rot"]
+
+    return Waypoint("retreat", pose, gripper=1.0, speed=speed, tol=0.02, max_steps=20)
+
+
+def _door_plan(
+    model: Any,
+    data: Any,
+    p: PlanParams,
+    site: str,
+    joint: str,
+    qadr: int,
+    direction: float,
+    goal: float,
+    ee_site: int,
+    yaw0: float,
+    outward: np.ndarray,
+    yaw_gain: float = 1.0,
+    pitch: float = 0.0,
+    lead: float = 0.3,
+    pull_speed: float = 0.3,
+) -> list[Waypoint]:
+    """
+    Grasp a vertical door handle from the side, the fingers either side of the bar along the door's normal (so the
+    pull is held by the fingers' shape, not by friction), and follow its arc about the hinge, the wrist turning with the
+    door (``yaw = yaw0 + angle``), until the door angle passes ``goal``.
+    """
+    angle0 = float(data.qpos[qadr])
+    rot0 = gripper_rotation(yaw=yaw0 + yaw_gain * angle0, pitch=pitch)
+    handle0 = _site(data, site)
+    # the fingers straddle the bar 1 cm off-centre, away from the door, so the inner pad clears the door face
+    shift0 = rot_z(angle0) @ (0.01 * np.asarray(outward, dtype=np.float64))
+    plan = _approach(model, data, handle0, rot0, p, gripper=1.0, shift=shift0)
+    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=6, min_steps=6))
+    anchor = _joint_anchor(model, data, joint)
+    target = goal * p.goal_scale if direction > 0 else goal * p.goal_scale
+
+    def pull(d: Any) -> tuple[np.ndarray, np.ndarray]:
+        angle = float(d.qpos[qadr])
+        ahead = angle + direction * lead
+        ahead = min(ahead, target) if direction > 0 else max(ahead, target)
+        turn = rot_z(ahead - angle)
+        handle = anchor + turn @ (_site(d, site) - anchor)
+        # the bar is round: the wrist may turn about it at its own rate (yaw_gain) to stay within reach
+        rot = gripper_rotation(yaw=yaw0 + yaw_gain * ahead, pitch=pitch)
+        return handle - GRASP_DEPTH * rot[:, 2] + p.offset + rot_z(ahead - angle0) @ shift0, rot
+
+    def opened(d: Any) -> bool:
+        angle = float(d.qpos[qadr])
+        return angle >= target - 0.03 if direction > 0 else angle <= target + 0.03
+
+    plan.append(Waypoint("pull", pull, gripper=0.0, speed=pull_speed * p.speed_scale, max_steps=70, until=opened))
+    plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
+    plan.append(_retreat(data, ee_site, rot0, 0.12, 0.4 * p.speed_scale))
+    return plan
+
+
+def _hold_here(site_id: int) -> PoseFn:
+    state: dict[str, np.ndarray] = {}
+
+    def pose(d: Any) -> tuple[np.ndarray, np.ndarray]:
+        if "pos" not in state:
+            state["pos"] = d.site_xpos[site_id].copy()
+            state["rot"] = d.site_xmat[site_id].reshape(3, 3).copy()
+        return state["pos"], state["rot"]
+
+    return pose
+
+
+def plan_microwave(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
+    """Grasp the microwave handle and swing the door open (hinge angle to -0.75 and beyond)."""
+    # approach from the door's free edge, pointing at the hinge (the door face is turned 0.3 rad in the model)
+    return _door_plan(
+        model, data, p, "microhandle_site", "microwave", 22, -1.0, -0.8, ee_site, yaw0=0.0, outward=np.zeros(3), yaw_gain=-0.9
+    )
+
+
+def plan_hinge_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
+    """Grasp the right door handle of the hinge cabinet and swing it open (angle to 1.45)."""
+    # approach from the left, pointing at the hinge (+x)
+    return _door_plan(
+        model, data, p, "hinge_site2", "right_hinge_cabinet", 21, 1.0, 1.4, ee_site, yaw0=0.0, outward=np.zeros(3),
+        yaw_gain=float(__import__("os").environ.get("YG", 1.0)), lead=float(__import__("os").environ.get("LEAD", 0.3)),
+        pull_speed=float(__import__("os").environ.get("PS", 0.3)), pitch=float(__import__("os").environ.get("PITCH", 0.0)),
+    )
+
+
+def plan_slide_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
+    """Grasp the slide cabinet's handle and pull it to the right (+x) by about 0.3 m."""
+    rot = gripper_rotation()
+    handle0 = _site(data, "slide_site")
+    plan = _approach(model, data, handle0, rot, p, gripper=1.0)
+    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=6, min_steps=6))
+    target = 0.3 * p.goal_scale
+
+    def pull(d: Any) -> tuple[np.ndarray, np.ndarray]:
+        ahead = min(float(d.qpos[19]) + 0.12, target)
+        handle = _site(d, "slide_site") + np.array([ahead - float(d.qpos[19]), 0.0, 0.0])
+        return handle - GRASP_DEPTH * rot[:, 2] + p.offset, rot
+
+    plan.append(
+        Waypoint("pull", pull, gripper=0.0, speed=0.3 * p.speed_scale, max_steps=50, until=lambda d: d.qpos[19] >= target - 0.02)
+    )
+    plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
+    plan.append(_retreat(data, ee_site, rot, 0.12, 0.4 * p.speed_scale))
+    return plan
+
+
+def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_site: int) -> list[Waypoint]:
+    """Grasp a burner knob's bar and turn it by rolling the wrist about the approach axis (knob angle to -0.9)."""
+    rot0 = gripper_rotation()
+    knob = _site(data, site)
+    plan = _approach(model, data, knob, rot0, p, gripper=1.0)
+    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=6, min_steps=6))
+    target = -0.95 * p.goal_scale
+    grasp_pos = knob - GRASP_DEPTH * rot0[:, 2] + p.offset
+
+    def turn(d: Any) -> tuple[np.ndarray, np.ndarray]:
+        # the knob's joint axis is world -y, so a negative knob angle is a positive roll about +y
+        ahead = max(float(d.qpos[qadr]) - 0.35, target)
+        return grasp_pos, gripper_rotation(roll=-ahead)
+
+    plan.append(
+        Waypoint("turn", turn, gripper=0.0, speed=0.2, max_steps=40, until=lambda d: d.qpos[qadr] <= target + 0.03)
+    )
+    plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
+    plan.append(_retreat(data, ee_site, rot0, 0.12, 0.4 * p.speed_scale))
+    return plan
+
+
+def plan_bottom_burner(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
+    """Turn knob 2 (the bottom burner of the task)."""
+    return _knob_plan(model, data, p, "knob2_site", 11, ee_site)
+
+
+def plan_top_burner(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
+    """Turn knob 4 (the top burner of the task)."""
+    return _knob_plan(model, data, p, "knob4_site", 15, ee_site)
+
+
+def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
+    """Push the light switch lever to the left (-x) with the side of the closed fingers."""
+    rot = gripper_rotation()
+    lever = _site(data, "light_site")
+    start = lever + np.array([0.045, -0.03, 0.0]) + p.offset
+    pre = start + np.array([0.0, -p.standoff, 0.0])
+    end = lever + np.array([-0.12 * p.goal_scale, -0.03, 0.0]) + p.offset
+    s = p.speed_scale
+    return [
+        Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.6 * s, tol=0.015, max_steps=45),
+        Waypoint("approach", _fixed(start, rot), gripper=0.0, speed=0.25 * s, tol=0.006, max_steps=30),
+        Waypoint("push", _fixed(end, rot), gripper=0.0, speed=0.25 * s, tol=0.01, max_steps=35, until=lambda d: d.qpos[17] <= -0.62),
+        _retreat(data, ee_site, rot, 0.12, 0.4 * s),
+    ]
+
+
+def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optional[np.random.Generator] = None) -> list[Waypoint]:
+    """
+    Grasp the kettle's handle with the fingers vertical (wrist rolled by -90 degrees), lift it, carry it to the top left
+    burner and put it down.
+    """
+    rot = gripper_rotation(roll=-np.pi / 2)
+    handle = _site(data, "kettle_site")
+    plan = _approach(model, data, handle, rot, p, gripper=1.0)
+    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=7, min_steps=7))
+    # where the kettle body goes (goal -0.23, 0.75) and the handle's offset from the body
+    body = data.body("kettle").xpos.copy()
+    grasp = handle - GRASP_DEPTH * rot[:, 2] + p.offset
+    grip_offset = grasp - body
+    jitter = np.zeros(2) if rng is None else rng.uniform(-1.0, 1.0, 2) * np.array([0.02, 0.04])
+    goal_body = np.array([-0.23 + jitter[0], 0.70 + jitter[1], body[2]])
+    lift = np.array([0.0, 0.0, 0.07])
+    s = p.speed_scale
+    plan += [
+        Waypoint("lift", _fixed(grasp + lift, rot), gripper=0.0, speed=0.25 * s, tol=0.01, max_steps=20),
+        Waypoint("carry", _fixed(goal_body + grip_offset + lift, rot), gripper=0.0, speed=0.35 * s, tol=0.01, max_steps=45),
+        Waypoint("place", _fixed(goal_body + grip_offset + np.array([0.0, 0.0, 0.005]), rot), gripper=0.0, speed=0.15, tol=0.008, max_steps=20),
+        Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5),
+        _retreat(data, ee_site, rot, 0.12, 0.4 * s, lift=0.03),
+    ]
+    return plan
+
+
+PLANNERS: dict[str, Callable[..., list[Waypoint]]] = {
+    "microwave": plan_microwave,
+    "kettle": plan_kettle,
+    "bottom burner": plan_bottom_burner,
+    "top burner": plan_top_burner,
+    "light switch": plan_light_switch,
+    "slide cabinet": plan_slide_cabinet,
+    "hinge cabinet": plan_hinge_cabinet,
+}

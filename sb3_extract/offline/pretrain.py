@@ -1,0 +1,711 @@
+"""Skill-model pretraining (EXTRACT phase 2): skill segments -> a trained :class:`~sb3_extract.library.SkillLibrary`.
+
+:func:`pretrain_library` builds a :class:`~sb3_extract.skill_model.SkillModel` for the dataset and the extracted
+skills and trains it with :func:`train_skill_model` on padded, masked windows (:mod:`sb3_extract.offline.segments`),
+minimising the model's single loss (see :mod:`sb3_extract.skill_model`)
+
+.. math::
+
+    L = \\|a - \\hat a\\|^2 + (l - \\hat l)^2 + \\beta\\,KL(q(z|a,d)\\,\\|\\,N(0,I))
+        - \\log p_d(d|s_1) - \\log p_z(\\bar z|s_1,d)
+
+with AdamW. The output folder holds::
+
+    library/            the final SkillLibrary (SkillLibrary.load reads it)
+    checkpoints/        epoch_00005.pt ... (model, optimizer, epoch, step, RNG state; written atomically)
+    tensorboard/        scalars train/*, val/*, time/samples_per_s
+    history.json        per-epoch train and validation losses
+    train_config.json   the configuration used
+
+Interrupted runs resume from the last checkpoint with ``resume=True``: model, optimizer, step counter and the
+torch RNG state are restored and the window offsets and shuffling of epoch ``e`` depend only on ``(seed, e)``,
+so a resumed run continues exactly as the uninterrupted one would have (on the same device).
+
+The loop also runs unchanged under ``torchrun`` (``WORLD_SIZE > 1``): each rank trains on its
+``DistributedSampler`` share inside ``DistributedDataParallel``; only rank 0 writes checkpoints, logs and the
+library.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+import re
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+import torch.distributed as dist
+from torch import nn
+from torch.utils.data import BatchSampler, DataLoader, DistributedSampler
+
+from sb3_extract.library import SkillLibrary
+from sb3_extract.nets import ObsSpec
+from sb3_extract.offline.segments import SkillWindows, batch_to, check_segments, obs_spec_for, segments_to_array
+from sb3_extract.skill_model import SkillModel, SkillModelConfig
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["PretrainConfig", "TrainConfig", "TrainResult", "pretrain_library", "train_skill_model", "split_segments"]
+
+CHECKPOINT_FORMAT = "sb3-extract-train-checkpoint"
+CHECKPOINT_DIR = "checkpoints"
+LIBRARY_DIR = "library"
+_CHECKPOINT_RE = re.compile(r"^epoch_(\d+)\.pt$")
+# fields that may change between an interrupted run and its resumption
+_RESUMABLE_FIELDS = {"epochs", "max_steps", "device", "num_workers", "progress_bar", "tensorboard", "checkpoint_interval",
+                     "keep_checkpoints", "log_interval"}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings shared by pretraining and fine-tuning."""
+
+    epochs: int = 100
+    """Number of passes over the skill segments (one window per segment per epoch)."""
+    max_steps: int | None = None
+    """Stop after this many gradient steps in total (None: run all epochs)."""
+    batch_size: int = 128
+    """Windows per gradient step (per process under DDP)."""
+    lr: float = 1e-3
+    """AdamW learning rate."""
+    weight_decay: float = 0.01
+    """AdamW weight decay."""
+    max_grad_norm: float | None = None
+    """Clip the global gradient norm to this value (None: no clipping)."""
+    val_fraction: float = 0.1
+    """Fraction of trajectories held out for validation (split by trajectory; 0 disables validation)."""
+    seed: int = 0
+    """Seed of initialisation, split, window offsets, shuffling and the VAE noise."""
+    checkpoint_interval: int = 1
+    """Write a checkpoint every this many epochs (and after the last one); 1 loses no finished epoch."""
+    keep_checkpoints: int = 2
+    """Number of most recent checkpoints kept on disk."""
+    device: str = "auto"
+    """Torch device ('auto', 'cpu', 'cuda', 'cuda:1'...); under torchrun each rank uses cuda:LOCAL_RANK."""
+    num_workers: int = 0
+    """DataLoader worker processes building batches (0: in the main process)."""
+    tensorboard: bool = True
+    """Write tensorboard scalars to <out_dir>/tensorboard."""
+    progress_bar: bool = True
+    """Show a tqdm progress bar."""
+    log_interval: int = 10
+    """Log step-level training scalars every this many gradient steps."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "checkpoint_interval", "keep_checkpoints", "log_interval"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{type(self).__name__}.{name} must be >= 1, got {getattr(self, name)}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1 or None, got {self.max_steps}")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if self.lr <= 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}")
+        if self.num_workers < 0:
+            raise ValueError(f"num_workers must be >= 0, got {self.num_workers}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Any:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"Unknown {cls.__name__} keys {unknown}; known keys are {sorted(known)}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class PretrainConfig(TrainConfig):
+    """Pretraining settings: optimisation (:class:`TrainConfig`), skill-model architecture and skill execution.
+
+    The defaults are the paper's (kitchen): LSTM width 128, z_dim 5, beta 1e-3, max length 30, batch 128, AdamW 1e-3.
+    """
+
+    max_len: int = 30
+    """Maximum skill length (30 kitchen, 40 LIBERO); longer segments give a random window of this length per epoch."""
+    z_dim: int = 5
+    """Dimension of the continuous skill argument z."""
+    hidden_dim: int = 128
+    """Width of the LSTM encoder and decoder."""
+    prior_hidden_dim: int = 128
+    """Width of the prior MLPs."""
+    prior_layers: int = 4
+    """Number of linear layers of each prior MLP."""
+    image_features_dim: int = 128
+    """Output size of the priors' conv encoder (image observations)."""
+    beta: float = 1e-3
+    """Weight of the VAE's KL term."""
+    use_progress: bool = True
+    """Train the progress head (False: fixed-length skills as in SPiRL)."""
+    autoregressive: bool = True
+    """Feed the previous action to the decoder."""
+    obs_type: str = "vector"
+    """Prior input: 'vector' (observations), 'image' (stacked frames) or 'both' (a dict with 'state' and 'image')."""
+    frame_stack: int = 4
+    """Frames stacked for image observations (padded at a trajectory's start by repeating its first frame)."""
+    language_cond: bool = False
+    """Also feed the per-trajectory language embedding to encoder and decoder (needs language embeddings)."""
+    progress_threshold: float = 0.9
+    """A skill stops once its predicted progress reaches this value (stored in the library)."""
+    z_max: float = 2.0
+    """Skill arguments are squashed to [-z_max, z_max] by the RL policy (stored in the library)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.obs_type not in ("vector", "image", "both"):
+            raise ValueError(f"obs_type must be 'vector', 'image' or 'both', got {self.obs_type!r}")
+        if self.max_len < 1 or self.frame_stack < 1:
+            raise ValueError(f"max_len and frame_stack must be >= 1, got {self.max_len} and {self.frame_stack}")
+        if not 0.0 < self.progress_threshold <= 1.0:
+            raise ValueError(f"progress_threshold must be in (0, 1], got {self.progress_threshold}")
+
+    def model_config(self, action_dim: int, obs_spec: ObsSpec, n_skills: int, cond_dim: int = 0) -> SkillModelConfig:
+        return SkillModelConfig(
+            action_dim=action_dim,
+            obs_spec=obs_spec,
+            n_skills=n_skills,
+            z_dim=self.z_dim,
+            hidden_dim=self.hidden_dim,
+            prior_hidden_dim=self.prior_hidden_dim,
+            prior_layers=self.prior_layers,
+            image_features_dim=self.image_features_dim,
+            max_len=self.max_len,
+            beta=self.beta,
+            use_progress=self.use_progress,
+            autoregressive=self.autoregressive,
+            cond_dim=cond_dim,
+        )
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_skill_model` returns (on every rank).
+
+    :param history: one dict per finished epoch: ``epoch``, ``step``, ``train/<loss>``, ``val/<loss>``, ``samples_per_s``
+    :param epochs: number of finished epochs
+    :param steps: number of gradient steps taken
+    :param resumed_from: the epoch count loaded from a checkpoint (0 for a fresh run)
+    :param samples_per_s: training windows per second over the epochs run in this call
+    """
+
+    history: list[dict[str, float]]
+    epochs: int
+    steps: int
+    resumed_from: int
+    samples_per_s: float
+
+
+# ------------------------------------------------------------------------------------------------ distributed helpers
+def _dist_info() -> tuple[int, int, int]:
+    """(rank, world size, local rank) from torchrun's environment (0, 1, 0 when run as one process)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    return int(os.environ.get("RANK", "0")), world, int(os.environ.get("LOCAL_RANK", "0"))
+
+
+def _setup_distributed(device_name: str) -> tuple[int, int, th.device]:
+    rank, world, local_rank = _dist_info()
+    use_cuda = th.cuda.is_available() and device_name in ("auto", "cuda")
+    if world > 1:
+        if not dist.is_initialized():
+            dist.init_process_group(backend="nccl" if use_cuda else "gloo")
+        device = th.device(f"cuda:{local_rank}") if use_cuda else th.device("cpu")
+        if use_cuda:
+            th.cuda.set_device(device)
+    elif device_name == "auto":
+        device = th.device("cuda" if th.cuda.is_available() else "cpu")
+    else:
+        device = th.device(device_name)
+    return rank, world, device
+
+
+class _LossModule(nn.Module):
+    """Routes ``SkillModel.loss`` through ``forward`` so that DDP's gradient hooks see the call."""
+
+    def __init__(self, model: SkillModel) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, batch: dict[str, Any]) -> dict[str, th.Tensor]:
+        return self.model.loss(batch)
+
+
+# ------------------------------------------------------------------------------------------------ atomic files
+def _atomic_write_bytes(path: Path, write: Callable[[Any], None]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write JSON to ``path`` atomically (temporary file, then rename)."""
+    text = json.dumps(jsonable(data), indent=2, sort_keys=True).encode()
+    _atomic_write_bytes(path, lambda handle: handle.write(text))
+
+
+def jsonable(value: Any) -> Any:
+    """Convert numpy scalars/arrays (nested in dicts/lists) into plain JSON data."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+# ------------------------------------------------------------------------------------------------ checkpoints
+def list_checkpoints(out_dir: str | os.PathLike) -> list[Path]:
+    """Checkpoints in ``<out_dir>/checkpoints``, oldest first."""
+    folder = Path(out_dir) / CHECKPOINT_DIR
+    if not folder.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _CHECKPOINT_RE.match(p.name))]
+    return [p for _, p in sorted(found)]
+
+
+def _save_checkpoint(out_dir: Path, state: dict[str, Any], keep: int) -> Path:
+    path = out_dir / CHECKPOINT_DIR / f"epoch_{state['epoch']:05d}.pt"
+    _atomic_write_bytes(path, lambda handle: th.save(state, handle))
+    for old in list_checkpoints(out_dir)[:-keep]:
+        old.unlink(missing_ok=True)
+    return path
+
+
+def _load_latest_checkpoint(out_dir: Path, fingerprint: str) -> dict[str, Any] | None:
+    for path in reversed(list_checkpoints(out_dir)):
+        try:
+            state = th.load(path, map_location="cpu", weights_only=True)
+        except Exception as error:  # a checkpoint that cannot be read is skipped for the one before it
+            logger.warning("Cannot read checkpoint %s (%s); trying an older one.", path, error)
+            continue
+        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+            logger.warning("%s is not an sb3-extract training checkpoint; skipped.", path)
+            continue
+        if state.get("fingerprint") != fingerprint:
+            raise ValueError(
+                f"Checkpoint {path} was written for different data or settings than this run (fingerprint mismatch). "
+                "Resume with the same dataset, segments and configuration, or use a new output folder."
+            )
+        logger.info("Resuming from %s (epoch %d, step %d)", path, state["epoch"], state["step"])
+        return state
+    return None
+
+
+def run_fingerprint(segments: np.ndarray, model_config: SkillModelConfig, config: TrainConfig, extra: Any = None) -> str:
+    """Hash of everything a resumed run must share with the interrupted one (data, model, optimisation)."""
+    digest = hashlib.sha256()
+    digest.update(np.ascontiguousarray(segments, dtype=np.int64).tobytes())
+    train = {k: v for k, v in config.to_dict().items() if k not in _RESUMABLE_FIELDS}
+    payload = {"model": model_config.to_dict(), "train": train, "extra": jsonable(extra)}
+    digest.update(json.dumps(payload, sort_keys=True, default=str).encode())
+    return digest.hexdigest()
+
+
+def check_output_dir(out_dir: str | os.PathLike, resume: bool) -> Path:
+    """Refuse to mix a new run into a folder holding another run's checkpoints (earlier outputs stay intact)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"Output path {out} exists and is not a folder")
+    if not resume and list_checkpoints(out):
+        raise ValueError(
+            f"{out} already holds training checkpoints. Pass resume=True (--resume) to continue that run, "
+            "or choose a new output folder."
+        )
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ splits and windows
+def split_segments(segments: np.ndarray, n_trajectories: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Split segments by trajectory: a seeded ``val_fraction`` of the trajectories (at least one, never all) is held out.
+
+    :return: train and validation segment arrays (validation may be empty)
+    """
+    used = np.unique(segments[:, 0])
+    n_val = int(round(val_fraction * len(used)))
+    if val_fraction > 0 and len(used) >= 2:
+        n_val = min(max(n_val, 1), len(used) - 1)
+    else:
+        n_val = 0
+        if val_fraction > 0:
+            logger.warning("Only %d trajectory has segments: no validation split.", len(used))
+    del n_trajectories
+    rng = np.random.default_rng([seed, 7])
+    val_traj = rng.permutation(used)[:n_val]
+    is_val = np.isin(segments[:, 0], val_traj)
+    return segments[~is_val], segments[is_val]
+
+
+def _loader(windows: SkillWindows, batch_size: int, shuffle: bool, seed: int, rank: int, world: int, num_workers: int) -> tuple[
+    DataLoader, DistributedSampler
+]:
+    # DistributedSampler also serves one process (num_replicas=1) and makes shuffling depend only on (seed, epoch)
+    sampler = DistributedSampler(windows, num_replicas=world, rank=rank, shuffle=shuffle, seed=seed, drop_last=False)
+    batches = BatchSampler(sampler, batch_size=batch_size, drop_last=False)
+    # the dataset builds whole batches itself (batch_size=None: no per-sample collate)
+    loader = DataLoader(windows, sampler=batches, batch_size=None, num_workers=num_workers)
+    return loader, sampler
+
+
+def _mean_losses(sums: dict[str, float], count: float, device: th.device, world: int) -> dict[str, float]:
+    keys = sorted(sums)
+    values = th.tensor([sums[k] for k in keys] + [count], dtype=th.float64, device=device)
+    if world > 1:
+        dist.all_reduce(values)
+    total = max(values[-1].item(), 1.0)
+    return {k: values[i].item() / total for i, k in enumerate(keys)}
+
+
+@th.no_grad()
+def evaluate(model: SkillModel, loader: DataLoader, device: th.device, world: int, seed: int) -> dict[str, float]:
+    """Mean validation losses; the VAE noise uses a fixed seed and leaves the training RNG stream untouched."""
+    sums: dict[str, float] = {}
+    count = 0.0
+    devices = [device] if device.type == "cuda" else []
+    with th.random.fork_rng(devices=devices):
+        th.manual_seed(seed)
+        for batch in loader:
+            batch = batch_to(batch, device)
+            size = float(batch["skill"].shape[0])
+            for key, value in model.loss(batch).items():
+                sums[key] = sums.get(key, 0.0) + value.item() * size
+            count += size
+    return _mean_losses(sums, count, device, world)
+
+
+# ------------------------------------------------------------------------------------------------ the loop
+def train_skill_model(
+    model: SkillModel,
+    train_windows: SkillWindows,
+    val_windows: SkillWindows | None,
+    config: TrainConfig,
+    out_dir: str | os.PathLike,
+    fingerprint: str,
+    resume: bool = False,
+    callback: Callable[[int, dict[str, float]], None] | None = None,
+) -> TrainResult:
+    """Train ``model`` in place on skill windows with AdamW, with validation, logging and checkpoints.
+
+    :param model: the skill model (its parameters must require gradients)
+    :param train_windows: training windows (offsets redrawn every epoch)
+    :param val_windows: validation windows (fixed offsets), or None
+    :param config: optimisation settings
+    :param out_dir: run folder (``checkpoints/``, ``tensorboard/``, ``history.json``)
+    :param fingerprint: identity of data + settings (see :func:`run_fingerprint`); a checkpoint of another run raises
+    :param resume: continue from the latest checkpoint in ``out_dir`` if there is one
+    :param callback: called as ``callback(epoch, metrics)`` after each finished (and checkpointed) epoch
+    :return: the training history and counters
+    """
+    out = Path(out_dir)
+    rank, world, device = _setup_distributed(config.device)
+    model.to(device)
+    module: nn.Module = _LossModule(model)
+    if world > 1:
+        # a model without progress head training leaves that head's parameters without gradients
+        ddp_kwargs: dict[str, Any] = {"find_unused_parameters": not model.config.use_progress}
+        if device.type == "cuda":
+            ddp_kwargs["device_ids"] = [device.index]
+        module = nn.parallel.DistributedDataParallel(module, **ddp_kwargs)
+    optimizer = th.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+
+    start_epoch, step, history = 0, 0, []
+    state = _load_latest_checkpoint(out, fingerprint) if resume else None
+    if state is not None:
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        start_epoch, step, history = int(state["epoch"]), int(state["step"]), list(state["history"])
+        th.set_rng_state(state["torch_rng"])
+        if device.type == "cuda" and state.get("cuda_rng"):
+            th.cuda.set_rng_state(state["cuda_rng"], device)
+    elif resume:
+        logger.info("No checkpoint in %s: starting from scratch.", out / CHECKPOINT_DIR)
+    resumed_from = start_epoch
+
+    train_loader, train_sampler = _loader(
+        train_windows, config.batch_size, True, config.seed, rank, world, config.num_workers
+    )
+    val_loader = None
+    if val_windows is not None and len(val_windows):
+        val_windows.set_epoch(0)
+        val_loader, _ = _loader(val_windows, config.batch_size, False, config.seed, rank, world, config.num_workers)
+
+    writer = None
+    if rank == 0 and config.tensorboard:
+        from torch.utils.tensorboard import SummaryWriter
+
+        # purge_step drops events logged after the checkpoint by an interrupted run
+        writer = SummaryWriter(str(out / "tensorboard"), purge_step=step if resumed_from else None)
+    from tqdm.auto import tqdm
+
+    steps_per_epoch = len(train_loader)
+    total_steps = (config.epochs - start_epoch) * steps_per_epoch
+    if config.max_steps is not None:
+        total_steps = max(0, min(total_steps, config.max_steps - step))
+    bar = tqdm(total=total_steps, unit="step", desc="pretrain", disable=rank != 0 or not config.progress_bar)
+    run_samples, run_seconds = 0, 0.0
+    try:
+        epoch = start_epoch
+        while epoch < config.epochs and (config.max_steps is None or step < config.max_steps):
+            model.train()
+            train_windows.set_epoch(epoch)
+            train_sampler.set_epoch(epoch)
+            sums: dict[str, float] = {}
+            count = 0.0
+            t0 = time.perf_counter()
+            for batch in train_loader:
+                batch = batch_to(batch, device)
+                losses = module(batch)
+                optimizer.zero_grad(set_to_none=True)
+                losses["total"].backward()
+                if config.max_grad_norm is not None:
+                    nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm)
+                optimizer.step()
+                size = float(batch["skill"].shape[0])
+                for key, value in losses.items():
+                    sums[key] = sums.get(key, 0.0) + value.item() * size
+                count += size
+                step += 1
+                bar.update(1)
+                if writer is not None and step % config.log_interval == 0:
+                    for key, value in losses.items():
+                        writer.add_scalar(f"train_step/{key}", value.item(), step)
+                if config.max_steps is not None and step >= config.max_steps:
+                    break
+            seconds = time.perf_counter() - t0
+            run_samples += int(count) * world
+            run_seconds += seconds
+            metrics: dict[str, float] = {"epoch": float(epoch + 1), "step": float(step)}
+            metrics.update({f"train/{k}": v for k, v in _mean_losses(sums, count, device, world).items()})
+            if val_loader is not None:
+                metrics.update({f"val/{k}": v for k, v in evaluate(model, val_loader, device, world, config.seed).items()})
+            metrics["samples_per_s"] = count * world / max(seconds, 1e-9)
+            history.append(metrics)
+            epoch += 1
+            if writer is not None:
+                for key, value in metrics.items():
+                    if "/" in key:
+                        writer.add_scalar(key, value, step)
+                writer.add_scalar("time/samples_per_s", metrics["samples_per_s"], step)
+                writer.flush()
+            bar.set_postfix(loss=f"{metrics['train/total']:.4f}", epoch=epoch)
+            finished = epoch >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
+            if epoch % config.checkpoint_interval == 0 or finished:
+                if rank == 0:
+                    _save_checkpoint(
+                        out,
+                        {
+                            "format": CHECKPOINT_FORMAT,
+                            "version": 1,
+                            "epoch": epoch,
+                            "step": step,
+                            "model": model.state_dict(),
+                            "optimizer": optimizer.state_dict(),
+                            "torch_rng": th.get_rng_state(),
+                            "cuda_rng": th.cuda.get_rng_state(device) if device.type == "cuda" else None,
+                            "history": history,
+                            "fingerprint": fingerprint,
+                            "model_config": json.dumps(model.config.to_dict()),
+                        },
+                        config.keep_checkpoints,
+                    )
+                    write_json(out / "history.json", history)
+                if world > 1:
+                    dist.barrier()
+            if callback is not None:
+                callback(epoch, metrics)
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    return TrainResult(
+        history=history,
+        epochs=len(history),
+        steps=step,
+        resumed_from=resumed_from,
+        samples_per_s=run_samples / max(run_seconds, 1e-9),
+    )
+
+
+# ------------------------------------------------------------------------------------------------ pretraining
+def _segment_stats(segments: np.ndarray, n_skills: int) -> dict[str, Any]:
+    lengths = segments[:, 2] - segments[:, 1]
+    skills = segments[:, 3]
+    return {
+        "n_segments": int(len(segments)),
+        "segments_per_skill": np.bincount(skills, minlength=n_skills).tolist(),
+        "mean_length_per_skill": [float(lengths[skills == k].mean()) if np.any(skills == k) else 0.0 for k in range(n_skills)],
+        "mean_length": float(lengths.mean()) if len(lengths) else 0.0,
+    }
+
+
+def _check_dataset(dataset: Any) -> None:
+    from sb3_extract.offline.datasets import validate
+
+    if len(dataset) == 0:
+        raise ValueError(f"Dataset {getattr(dataset, 'source', '')!r} is empty: there is nothing to pretrain on.")
+    # bad trajectories raise here: skipping them would shift the trajectory indices the segments refer to
+    validate(dataset, min_length=1, on_bad="raise")
+
+
+def _action_bounds(dataset: Any, action_low: Any, action_high: Any) -> tuple[np.ndarray, np.ndarray]:
+    low = action_low if action_low is not None else dataset.action_low
+    high = action_high if action_high is not None else dataset.action_high
+    if low is None or high is None:
+        actions = np.concatenate([t.actions for t in dataset])
+        logger.warning(
+            "Dataset %r records no action bounds: using the data's min/max. Pass action_low/action_high to match the env.",
+            dataset.source,
+        )
+        low, high = actions.min(axis=0), actions.max(axis=0)
+    low_arr, high_arr = np.asarray(low, dtype=np.float32).reshape(-1), np.asarray(high, dtype=np.float32).reshape(-1)
+    if low_arr.shape != (dataset.act_dim,) or high_arr.shape != (dataset.act_dim,):
+        raise ValueError(f"Action bounds must have shape ({dataset.act_dim},), got {low_arr.shape} and {high_arr.shape}")
+    return low_arr, high_arr
+
+
+def _language_array(dataset: Any, language_embeddings: Any) -> np.ndarray | None:
+    if language_embeddings is None:
+        return None
+    array = np.asarray(language_embeddings, dtype=np.float32)
+    if array.ndim != 2 or len(array) != len(dataset):
+        raise ValueError(f"language_embeddings must be (n_trajectories={len(dataset)}, D), got shape {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError("language_embeddings contain NaN/inf")
+    return array
+
+
+def build_windows(
+    dataset: Any,
+    segments: np.ndarray,
+    model_config: SkillModelConfig,
+    config: TrainConfig,
+    language: np.ndarray | None,
+) -> tuple[SkillWindows, SkillWindows | None]:
+    """Train/validation windows of a dataset's segments for a given model (split by trajectory)."""
+    train_seg, val_seg = split_segments(segments, len(dataset), config.val_fraction, config.seed)
+    kwargs = {
+        "n_skills": model_config.n_skills,
+        "max_len": model_config.max_len,
+        "obs_spec": model_config.obs_spec,
+        "language": language,
+        "cond_dim": model_config.cond_dim,
+    }
+    train = SkillWindows(dataset, train_seg, seed=config.seed, **kwargs)
+    val = SkillWindows(dataset, val_seg, seed=config.seed + 1, **kwargs) if len(val_seg) else None
+    return train, val
+
+
+def pretrain_library(
+    dataset: Any,
+    extraction: Any,
+    config: PretrainConfig | None = None,
+    out_dir: str | os.PathLike = "pretrain_out",
+    obs_spec: ObsSpec | None = None,
+    language_embeddings: np.ndarray | Sequence[Sequence[float]] | None = None,
+    embedder: dict[str, Any] | None = None,
+    action_low: np.ndarray | Sequence[float] | None = None,
+    action_high: np.ndarray | Sequence[float] | None = None,
+    resume: bool = False,
+    callback: Callable[[int, dict[str, float]], None] | None = None,
+) -> SkillLibrary:
+    """Pretrain the skill model on extracted skills and save it as a :class:`SkillLibrary` in ``<out_dir>/library``.
+
+    :param dataset: the ``TrajectoryDataset`` the skills were extracted from
+    :param extraction: an :class:`~sb3_extract.offline.cluster.ExtractionResult` (``segments``, ``clusterer``, ``stats``)
+    :param config: pretraining settings (defaults: the paper's)
+    :param out_dir: run folder (library, checkpoints, tensorboard, history); nothing is written before inputs check out
+    :param obs_spec: observation spec of the priors (default: from ``config.obs_type`` / ``frame_stack``)
+    :param language_embeddings: optional ``(n_trajectories, D)`` instruction embeddings, added to the priors'
+        observation as the ``"language"`` key (and to encoder/decoder with ``config.language_cond``)
+    :param embedder: description of the embedder used for extraction, stored in the library (e.g. ``{"name": "r3m"}``)
+    :param action_low: action bounds of the env (default: the dataset's, else the data's min/max)
+    :param action_high: see ``action_low``
+    :param resume: continue from the last checkpoint in ``out_dir``
+    :param callback: ``callback(epoch, metrics)`` after each epoch (raise in it to stop training)
+    :return: the trained library (also saved)
+    """
+    config = config or PretrainConfig()
+    _check_dataset(dataset)
+    segments = segments_to_array(extraction.segments)
+    clusterer = getattr(extraction, "clusterer", None)
+    n_skills = int(clusterer.config.n_skills) if clusterer is not None else int(segments[:, 3].max(initial=-1)) + 1
+    check_segments(segments, dataset.lengths, max(n_skills, 1))
+    language = _language_array(dataset, language_embeddings)
+    if config.language_cond and language is None:
+        raise ValueError("config.language_cond=True needs language_embeddings (one vector per trajectory)")
+    if obs_spec is None:
+        obs_spec = obs_spec_for(dataset, config.obs_type, config.frame_stack, 0 if language is None else language.shape[1])
+    cond_dim = language.shape[1] if (config.language_cond and language is not None) else 0
+    model_config = config.model_config(int(dataset.act_dim), obs_spec, n_skills, cond_dim)
+    low, high = _action_bounds(dataset, action_low, action_high)
+    train_windows, val_windows = build_windows(dataset, segments, model_config, config, language)
+    out = check_output_dir(out_dir, resume)
+
+    th.manual_seed(config.seed)
+    model = SkillModel(model_config)
+    fingerprint = run_fingerprint(segments, model_config, config)
+    rank, _, _ = _dist_info()
+    if rank == 0:
+        write_json(out / "train_config.json", {"kind": "pretrain", "config": config.to_dict(), "model": model_config.to_dict()})
+    result = train_skill_model(model, train_windows, val_windows, config, out, fingerprint, resume, callback)
+
+    final = result.history[-1] if result.history else {}
+    stats = {
+        "pretrain": {
+            **_segment_stats(segments, n_skills),
+            "n_train_segments": len(train_windows),
+            "n_val_segments": 0 if val_windows is None else len(val_windows),
+            "epochs": result.epochs,
+            "steps": result.steps,
+            "final_losses": {k: v for k, v in final.items() if "/" in k},
+            "samples_per_s": result.samples_per_s,
+        },
+        "extraction": jsonable(getattr(extraction, "stats", {}) or {}),
+        "dataset": {"source": getattr(dataset, "source", ""), "n_trajectories": len(dataset), "total_steps": dataset.total_steps},
+    }
+    library = SkillLibrary(
+        model.cpu(),
+        low,
+        high,
+        progress_threshold=config.progress_threshold,
+        z_max=config.z_max,
+        embedder=embedder,
+        env_id=getattr(dataset, "env_id", None),
+        clustering=None if clusterer is None else clusterer.to_arrays(),
+        stats=jsonable(stats),
+    )
+    if rank == 0:
+        library.save(out / LIBRARY_DIR)
+    return library
+
+
+def trainable_copy(model: SkillModel) -> SkillModel:
+    """A deep copy of a (frozen, library-owned) skill model with gradients enabled again."""
+    clone = copy.deepcopy(model)
+    for param in clone.parameters():
+        param.requires_grad_(True)
+    return clone

@@ -1,0 +1,181 @@
+import json
+
+import numpy as np
+import pytest
+import torch as th
+from _offline_data import TINY, extract, make_dataset
+
+from sb3_extract.envs.wrapper import SkillEnvWrapper
+from sb3_extract.library import SkillLibrary
+from sb3_extract.offline.cluster import Segment, SkillClusterer
+from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
+from sb3_extract.offline.pretrain import PretrainConfig, list_checkpoints, pretrain_library, split_segments
+from sb3_extract.offline.segments import SkillWindows, obs_spec_for
+from sb3_extract.testing import PointGoalEnv
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_windows_pad_mask_progress_by_hand():
+    dataset = make_dataset(n_traj=2, length=12)
+    # segment of 10 steps with max_len 4: a window of 4 at a random offset; segment of 3 steps: padded to 4
+    segments = [Segment(0, 2, 12, 1), Segment(1, 5, 8, 0)]
+    spec = obs_spec_for(dataset, "vector")
+    windows = SkillWindows(dataset, segments, n_skills=2, max_len=4, obs_spec=spec, seed=3)
+    offsets = set()
+    for epoch in range(8):
+        windows.set_epoch(epoch)
+        batch = windows[[0, 1]]
+        offset = int(windows.offsets[0])
+        offsets.add(offset)
+        assert 0 <= offset <= 6 and windows.offsets[1] == 0
+        assert batch["actions"].shape == (2, 4, 2) and batch["mask"].tolist() == [[True] * 4, [True] * 3 + [False]]
+        np.testing.assert_allclose(batch["actions"][0], dataset[0].actions[2 + offset : 6 + offset])
+        np.testing.assert_allclose(batch["actions"][1, :3], dataset[1].actions[5:8])
+        assert float(batch["actions"][1, 3].abs().sum()) == 0.0
+        np.testing.assert_allclose(batch["progress"][0], (offset + np.arange(1, 5)) / 10, rtol=1e-6)
+        np.testing.assert_allclose(batch["progress"][1], [1 / 3, 2 / 3, 1.0, 0.0], rtol=1e-6)
+        np.testing.assert_allclose(batch["obs"][0], dataset[0].observations[2 + offset])
+        np.testing.assert_allclose(batch["obs"][1], dataset[1].observations[5])
+        assert batch["skill"].tolist() == [1, 0]
+    assert len(offsets) > 1  # offsets are redrawn per epoch
+    windows.set_epoch(5)
+    first = windows.offsets.copy()
+    windows.set_epoch(5)
+    np.testing.assert_array_equal(first, windows.offsets)  # and depend only on (seed, epoch)
+
+
+def test_frame_stack_repeats_first_frame_and_keeps_labels():
+    dataset = make_dataset(n_traj=1, length=10, images=True, image_size=16)
+    spec = obs_spec_for(dataset, "image", frame_stack=4)
+    assert spec == {"type": "image", "shape": [12, 16, 16]}
+    windows = SkillWindows(dataset, [Segment(0, 1, 4, 1), Segment(0, 4, 10, 0)], n_skills=2, max_len=8, obs_spec=spec)
+    batch = windows[[0, 1]]
+    images = batch["obs"]
+    assert images.dtype == th.uint8 and images.shape == (2, 12, 16, 16)
+    # frame k occupies channels 3k..3k+2, oldest first; steps before 0 repeat frame 0
+    assert images[0, ::3, 0, 0].tolist() == [0, 0, 0, 1]
+    assert images[1, ::3, 0, 0].tolist() == [1, 2, 3, 4]
+    assert batch["skill"].tolist() == [1, 0]  # labels are untouched by the padding (the reference code's bug)
+
+
+def test_split_by_trajectory():
+    segments = np.array([[t, 0, 5, t % 2] for t in range(10)] + [[0, 5, 9, 1]])
+    train, val = split_segments(segments, 10, 0.2, seed=0)
+    assert len(train) + len(val) == len(segments)
+    assert not set(train[:, 0]) & set(val[:, 0]) and len(set(val[:, 0])) == 2
+
+
+def test_pretrain_library_loads_and_runs_in_wrapper(tmp_path):
+    dataset = make_dataset()
+    extraction = extract(dataset)
+    config = PretrainConfig(epochs=2, tensorboard=True, **{k: v for k, v in TINY.items() if k != "tensorboard"})
+    library = pretrain_library(dataset, extraction, config, tmp_path / "run", embedder={"name": "action", "kwargs": {}})
+    path = tmp_path / "run" / "library"
+    loaded = SkillLibrary.load(path)
+    assert loaded.n_skills == 2 and loaded.config.action_dim == 2 and loaded.env_id == "PointGoal-v0"
+    assert loaded.embedder["name"] == "action"
+    stats = loaded.stats["pretrain"]
+    assert sum(stats["segments_per_skill"]) == len(extraction.segments) == stats["n_segments"]
+    assert stats["n_train_segments"] + stats["n_val_segments"] == len(extraction.segments)
+    assert stats["epochs"] == 2 and np.isfinite(stats["final_losses"]["train/total"])
+    assert "val/total" in stats["final_losses"]
+    # the saved clustering model labels data exactly like the fitted one
+    clusterer = SkillClusterer.from_arrays(loaded.clustering)
+    np.testing.assert_allclose(clusterer.centres, extraction.clusterer.centres)
+    for key, value in library.model.state_dict().items():
+        th.testing.assert_close(value, loaded.model.state_dict()[key])
+    assert list((tmp_path / "run" / "tensorboard").glob("events.out.tfevents.*"))
+    assert len(json.loads((tmp_path / "run" / "history.json").read_text())) == 2
+
+    env = SkillEnvWrapper(PointGoalEnv(), str(path))
+    obs, _ = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step({"skill": 1, "arg": np.zeros(loaded.z_dim, dtype=np.float32)})
+    assert obs.shape == (4,) and 1 <= info["skill_steps"] <= loaded.max_skill_len
+
+
+def test_training_reduces_loss(tmp_path):
+    dataset = make_dataset(n_traj=4, length=20)
+    config = PretrainConfig(epochs=25, val_fraction=0.0, lr=3e-3, **TINY)
+    library = pretrain_library(dataset, extract(dataset), config, tmp_path / "run")
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    assert history[-1]["train/recon"] < 0.5 * history[0]["train/recon"]
+    assert history[-1]["train/total"] < history[0]["train/total"]
+    assert library.stats["pretrain"]["steps"] == history[-1]["step"]
+
+
+def test_image_and_language_priors(tmp_path):
+    dataset = make_dataset(n_traj=3, length=12, images=True, language=True)
+    language = np.stack([np.eye(3, dtype=np.float32)[int(t.language[-1])] for t in dataset])
+    config = PretrainConfig(epochs=1, obs_type="both", frame_stack=2, language_cond=True, **TINY)
+    pretrain_library(dataset, extract(dataset), config, tmp_path / "run", language_embeddings=language)
+    loaded = SkillLibrary.load(tmp_path / "run" / "library")
+    assert loaded.obs_spec["type"] == "dict"
+    assert loaded.obs_spec["keys"]["image"]["shape"] == [6, 16, 16]
+    assert loaded.obs_spec["keys"]["language"]["shape"] == [3] and loaded.config.cond_dim == 3
+
+
+def test_resume_after_interruption_loses_no_epoch(tmp_path):
+    dataset = make_dataset(n_traj=5, length=20)
+    extraction = extract(dataset)
+    config = PretrainConfig(epochs=4, **TINY)
+    reference = pretrain_library(dataset, extraction, config, tmp_path / "full")
+
+    def interrupt(epoch, metrics):
+        if epoch == 2:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        pretrain_library(dataset, extraction, config, tmp_path / "cut", callback=interrupt)
+    assert [p.name for p in list_checkpoints(tmp_path / "cut")] == ["epoch_00001.pt", "epoch_00002.pt"]
+    assert not (tmp_path / "cut" / "library").exists()
+    # a fresh run into a folder with checkpoints is refused (nothing overwritten)
+    with pytest.raises(ValueError, match="resume"):
+        pretrain_library(dataset, extraction, config, tmp_path / "cut")
+
+    epochs_seen = []
+    resumed = pretrain_library(dataset, extraction, config, tmp_path / "cut", resume=True,
+                               callback=lambda epoch, metrics: epochs_seen.append(epoch))
+    assert epochs_seen == [3, 4]  # continued after the last finished epoch
+    history = json.loads((tmp_path / "cut" / "history.json").read_text())
+    full_history = json.loads((tmp_path / "full" / "history.json").read_text())
+    assert [h["epoch"] for h in history] == [1, 2, 3, 4]
+    for mine, theirs in zip(history, full_history):
+        assert mine["train/total"] == pytest.approx(theirs["train/total"], rel=1e-5)
+    # same RNG stream, same data order: identical weights to the uninterrupted run
+    for key, value in reference.model.state_dict().items():
+        th.testing.assert_close(resumed.model.state_dict()[key], value)
+
+    # a checkpoint of another configuration is not silently resumed
+    with pytest.raises(ValueError, match="fingerprint"):
+        pretrain_library(dataset, extraction, PretrainConfig(epochs=5, **{**TINY, "z_dim": 3}), tmp_path / "cut", resume=True)
+
+
+def test_bad_input_raises_and_leaves_outputs_intact(tmp_path):
+    dataset = make_dataset(n_traj=3, length=12)
+    extraction = extract(dataset)
+    config = PretrainConfig(epochs=1, **TINY)
+    pretrain_library(dataset, extraction, config, tmp_path / "run")
+    weights = tmp_path / "run" / "library" / "model.safetensors"
+    before = weights.read_bytes()
+
+    empty = TrajectoryDataset([], source="empty")
+    with pytest.raises(ValueError, match="empty"):
+        pretrain_library(empty, extraction, config, tmp_path / "run", resume=True)
+
+    bad = [Trajectory(t.observations, t.actions.copy(), name=t.name) for t in dataset]
+    bad[1].actions[3, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        pretrain_library(TrajectoryDataset(bad, source="nan"), extraction, config, tmp_path / "run", resume=True)
+
+    short = TrajectoryDataset([Trajectory(t.observations[:5], t.actions[:5]) for t in dataset], source="short")
+    with pytest.raises(ValueError, match="different dataset"):
+        pretrain_library(short, extraction, config, tmp_path / "run", resume=True)
+
+    with pytest.raises(ValueError, match="needs images"):
+        pretrain_library(dataset, extraction, PretrainConfig(obs_type="image", **TINY), tmp_path / "run", resume=True)
+    with pytest.raises(ValueError, match="obs_type"):
+        PretrainConfig(obs_type="pixels")
+    assert weights.read_bytes() == before

@@ -1,0 +1,250 @@
+"""PriorSAC runs (sb3-contrib style): spaces, vec envs, options, callbacks, logging, and a learning sanity check."""
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+from sb3_extract.algos import PriorSAC
+from sb3_extract.envs.wrapper import SkillEnvWrapper
+from sb3_extract.testing import PointGoalEnv, make_tiny_library
+
+th.set_num_threads(1)
+
+FAST = dict(learning_starts=40, batch_size=16, buffer_size=500, policy_kwargs=dict(net_arch=[32, 32]))
+
+
+def skill_env(library=None, gamma=0.99, n_skills=3, env=None, **library_kwargs):
+    env = env if env is not None else PointGoalEnv(max_steps=40)
+    library = library or make_tiny_library(env.observation_space, env.action_space, n_skills=n_skills, **library_kwargs)
+    return SkillEnvWrapper(Monitor(env), library, gamma=gamma)
+
+
+def test_learn_counts_env_steps():
+    env = skill_env()
+    model = PriorSAC("SkillPolicy", env, seed=0, **FAST).learn(300)
+    # num_timesteps counts low-level steps: the sum of the skill lengths, several per decision
+    assert model.num_timesteps >= 300
+    assert model.num_decisions < model.num_timesteps
+    skill_steps = np.array(model._skill_len_buffer)
+    assert skill_steps.min() >= 1 and skill_steps.max() <= 5
+    assert model.replay_buffer.size() == model.num_decisions
+    assert model._n_updates > 0
+    action, _ = model.predict(env.reset(seed=1)[0], deterministic=True)
+    assert action.shape == (3,) and action[0] in (0.0, 1.0, 2.0) and np.all(np.abs(action[1:]) <= 2.0)
+    env.step(action)
+
+
+@pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
+def test_learn_with_two_envs(tmp_path, vec_env_cls):
+    base = PointGoalEnv(max_steps=40)
+    library = make_tiny_library(base.observation_space, base.action_space)
+    library.save(tmp_path / "library")
+    vec_env_kwargs = dict(start_method="fork") if vec_env_cls is SubprocVecEnv else None
+    vec_env = make_vec_env(
+        PointGoalEnv,
+        n_envs=2,
+        seed=0,
+        env_kwargs=dict(max_steps=40),
+        vec_env_cls=vec_env_cls,
+        vec_env_kwargs=vec_env_kwargs,
+        wrapper_class=SkillEnvWrapper,
+        wrapper_kwargs=dict(library=str(tmp_path / "library")),
+    )
+    try:
+        model = PriorSAC("SkillPolicy", vec_env, seed=0, **FAST).learn(300)
+        assert model.num_timesteps >= 300
+        assert model.library_path == str(tmp_path / "library")
+        assert model.replay_buffer.size() * 2 == model.num_decisions
+        actions, _ = model.predict(vec_env.reset(), deterministic=False)
+        assert actions.shape == (2, 3)
+        vec_env.step(actions)
+    finally:
+        vec_env.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(per_skill_args=False),
+        dict(smdp=False),
+        dict(alpha_z="auto_0.5", target_kl=0.5),
+        dict(alpha_d=0.0, alpha_z=0.0, train_freq=(1, "episode"), gradient_steps=-1),
+    ],
+)
+def test_options(kwargs):
+    model = PriorSAC("SkillPolicy", skill_env(), seed=0, **FAST, **kwargs).learn(250)
+    assert model._n_updates > 0
+    if "alpha_z" in kwargs and isinstance(kwargs["alpha_z"], str):
+        assert model.log_alpha_z is not None
+        # the weight moved from its initial value toward the target divergence
+        assert not np.isclose(model.log_alpha_z.exp().item(), 0.5)
+
+
+def test_single_skill_is_spirl():
+    # K = 1, fixed-length skills, auto-tuned alpha_z: the SPiRL baseline as a configuration
+    env = skill_env(n_skills=1, use_progress=False)
+    model = PriorSAC("SkillPolicy", env, seed=0, alpha_z="auto", target_kl=1.0, **FAST).learn(250)
+    assert set(np.array(model._skill_len_buffer).tolist()) <= {5}
+    action, _ = model.predict(env.reset(seed=0)[0])
+    assert action[0] == 0.0
+
+
+def test_dict_and_image_observations():
+    class DictPointEnv(gym.ObservationWrapper):
+        def __init__(self, env):
+            super().__init__(env)
+            self.observation_space = spaces.Dict({"state": env.observation_space, "language": spaces.Box(-1, 1, (3,))})
+
+        def observation(self, obs):
+            return {"state": obs, "language": np.ones(3, dtype=np.float32)}
+
+    class ImagePointEnv(gym.ObservationWrapper):
+        def __init__(self, env):
+            super().__init__(env)
+            self.observation_space = spaces.Box(0, 255, (3, 8, 8), dtype=np.uint8)
+
+        def observation(self, obs):
+            return np.full((3, 8, 8), int(100 * obs[0]) % 256, dtype=np.uint8)
+
+    for wrapper, policy in ((DictPointEnv, "MultiInputSkillPolicy"), (ImagePointEnv, "CnnSkillPolicy")):
+        env = skill_env(env=wrapper(PointGoalEnv(max_steps=20)))
+        model = PriorSAC(policy, env, seed=0, **FAST).learn(120)
+        assert model._n_updates > 0
+        obs, _ = env.reset(seed=0)
+        assert model.predict(obs, deterministic=True)[0].shape == (3,)
+        with pytest.raises(ValueError, match=policy):
+            PriorSAC("SkillPolicy", env)
+
+
+def test_warmup_samples_come_from_the_priors():
+    env = skill_env()
+    library = env.library
+    # make the skill prior almost surely choose skill 2
+    last = [m for m in library.model.skill_prior.net if isinstance(m, th.nn.Linear)][-1]
+    with th.no_grad():
+        last.bias.copy_(th.tensor([-20.0, -20.0, 20.0]))
+    model = PriorSAC("SkillPolicy", env, seed=0, **dict(FAST, learning_starts=10_000)).learn(200)
+    skills = model.replay_buffer.actions[: model.replay_buffer.size(), 0, 0]
+    assert len(skills) > 10 and np.all(skills == 2.0)
+
+
+def test_policy_starts_as_the_prior_and_priors_stay_frozen():
+    env = skill_env()
+    model = PriorSAC("SkillPolicy", env, seed=0, **FAST)
+    obs = th.as_tensor(np.stack([env.reset(seed=i)[0] for i in range(4)]))
+    with th.no_grad():
+        kl_skill, kl_arg = model.actor(obs).kl(model.policy.prior(obs))
+    assert th.allclose(kl_skill, th.zeros(4), atol=1e-6) and th.allclose(kl_arg, th.zeros(4, 3), atol=1e-6)
+    prior_before = {k: v.clone() for k, v in model.policy.prior.state_dict().items()}
+    actor_before = {k: v.clone() for k, v in model.actor.state_dict().items()}
+    library_before = {k: v.clone() for k, v in env.library.model.state_dict().items()}
+    model.learn(200)
+    assert all(th.equal(prior_before[k], v) for k, v in model.policy.prior.state_dict().items())
+    assert all(th.equal(library_before[k], v) for k, v in env.library.model.state_dict().items())
+    assert any(not th.equal(actor_before[k], v) for k, v in model.actor.state_dict().items())
+    assert not any(p.requires_grad for p in model.policy.prior.parameters())
+
+
+def test_logs_callbacks_and_progress_bar(tmp_path):
+    env = skill_env()
+    eval_env = skill_env(library=env.library)
+    model = PriorSAC("SkillPolicy", env, seed=0, **FAST)
+    model.set_logger(configure(str(tmp_path / "logs"), ["csv"]))
+    callbacks = [
+        EvalCallback(eval_env, eval_freq=30, n_eval_episodes=2, log_path=str(tmp_path / "eval")),
+        CheckpointCallback(save_freq=30, save_path=str(tmp_path / "ckpt"), name_prefix="prior_sac"),
+    ]
+    model.learn(400, callback=callbacks, log_interval=1, progress_bar=True)
+    assert callbacks[0].n_calls > 0 and np.isfinite(callbacks[0].last_mean_reward)
+    assert (tmp_path / "eval" / "evaluations.npz").is_file()
+    assert len(list((tmp_path / "ckpt").glob("prior_sac_*_steps.zip"))) >= 1
+    with open(tmp_path / "logs" / "progress.csv") as handle:
+        columns = set(next(csv.reader(handle)))
+    for key in (
+        "time/env_steps",
+        "time/decisions",
+        "time/fps",
+        "train/actor_loss",
+        "train/critic_loss",
+        "train/kl_skill",
+        "train/kl_arg",
+        "train/alpha_z",
+        "rollout/skill_length",
+        "rollout/ep_rew_mean",
+        "rollout/success_rate",
+    ):
+        assert key in columns, key
+
+
+def test_clear_errors():
+    plain = Monitor(PointGoalEnv())
+    with pytest.raises(ValueError, match="SkillEnvWrapper"):
+        PriorSAC("SkillPolicy", plain)
+    with pytest.raises(ValueError, match="gamma"):
+        PriorSAC("SkillPolicy", skill_env(gamma=0.9), gamma=0.99)
+    PriorSAC("SkillPolicy", skill_env(gamma=0.9), gamma=0.99, smdp=False)  # plain discounting ignores it
+    env = skill_env()
+    other = make_tiny_library(env.observation_space, env.env.action_space, n_skills=4)
+    with pytest.raises(ValueError, match="4 skills"):
+        PriorSAC("SkillPolicy", env, library=other)
+    with pytest.raises(ValueError, match="action_noise"):
+        PriorSAC("SkillPolicy", env, action_noise=object())
+    with pytest.raises(ValueError, match="alpha_z"):
+        PriorSAC("SkillPolicy", env, alpha_z="fixed")
+
+
+class FirstActionEnv(gym.Env):
+    """One decision per episode from a fixed state: the return is the sum of the first action coordinate."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._t = 0
+        return np.array([0.5, -0.5], dtype=np.float32), {}
+
+    def step(self, action):
+        self._t += 1
+        return np.array([0.5, -0.5], dtype=np.float32), float(action[0]), False, self._t >= 5, {}
+
+
+def greedy_return(model, env) -> float:
+    obs, _ = env.reset(seed=0)
+    return env.step(model.predict(obs, deterministic=True)[0])[1]
+
+
+def test_learning_sanity():
+    library = make_tiny_library(FirstActionEnv.observation_space, FirstActionEnv.action_space, use_progress=False, seed=3)
+    env = SkillEnvWrapper(FirstActionEnv(), library, gamma=0.9, max_skill_len=5)
+    # the best return any (d, z) on a grid reaches
+    grid = np.linspace(-2, 2, 9)
+    best = max(
+        env.step(np.array([d, z1, z2], dtype=np.float32))[1] if env.reset() else 0.0
+        for d in range(3)
+        for z1 in grid
+        for z2 in grid
+    )
+    model = PriorSAC(
+        "SkillPolicy",
+        env,
+        seed=0,
+        learning_starts=100,
+        batch_size=32,
+        gamma=0.9,
+        learning_rate=3e-3,
+        policy_kwargs=dict(net_arch=[32, 32]),
+    )
+    before = greedy_return(model, env)
+    model.learn(1500)
+    after = greedy_return(model, env)
+    assert after > before + 0.5 * (best - before), (before, after, best)
