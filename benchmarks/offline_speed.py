@@ -21,7 +21,6 @@ import argparse
 import json
 import platform
 import resource
-import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -41,11 +40,12 @@ def _sync(device: torch.device) -> None:
 def bench_embedding(arch: str, image_size: int, n_frames: int, batch_size: int, repeats: int, device: str) -> dict:
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 256, size=(n_frames, image_size, image_size, 3), dtype=np.uint8)
-    # the same frames as a dataset of 4 trajectories, embedded through the whole pipeline (no cache)
+    # the same frames as a dataset of trajectories of batch_size steps, so that the pipeline runs the very
+    # batches the bare forward runs (embedded through the whole pipeline, no cache)
     dataset = TrajectoryDataset(
         [
             Trajectory(np.zeros((len(chunk), 1)), np.zeros((len(chunk), 1)), images=chunk, name=f"t{i}")
-            for i, chunk in enumerate(np.array_split(frames, 4))
+            for i, chunk in enumerate(frames[a : a + batch_size] for a in range(0, n_frames, batch_size))
         ]
     )
     with tempfile.TemporaryDirectory() as tmp:
@@ -57,27 +57,30 @@ def bench_embedding(arch: str, image_size: int, n_frames: int, batch_size: int, 
         for a in range(0, n_frames, batch_size)
     ]
 
-    def bare() -> float:
-        start = time.perf_counter()
+    def bare() -> tuple[float, float]:
+        start, cpu = time.perf_counter(), time.process_time()
         with torch.no_grad():
             for x in normalised:
                 embedder.convnet(x)
         _sync(dev)
-        return time.perf_counter() - start
+        return time.perf_counter() - start, time.process_time() - cpu
 
-    def pipeline() -> float:
-        start = time.perf_counter()
+    def pipeline() -> tuple[float, float]:
+        start, cpu = time.perf_counter(), time.process_time()
         embed_dataset(dataset, embedder, batch_size=batch_size, progress=False)
         _sync(dev)
-        return time.perf_counter() - start
+        return time.perf_counter() - start, time.process_time() - cpu
 
     bare(), pipeline()  # warm-up
     bare_times, pipe_times = [], []
     for _ in range(repeats):  # interleaved, so that load from other processes hits both alike
         bare_times.append(bare())
         pipe_times.append(pipeline())
-    bare_fps = n_frames / statistics.median(bare_times)
-    pipe_fps = n_frames / statistics.median(pipe_times)
+    # the fastest repeat is the one least disturbed by other processes on a shared machine
+    bare_fps = n_frames / min(t for t, _ in bare_times)
+    pipe_fps = n_frames / min(t for t, _ in pipe_times)
+    bare_cpu_fps = n_frames / min(c for _, c in bare_times)
+    pipe_cpu_fps = n_frames / min(c for _, c in pipe_times)
     return {
         "arch": arch,
         "image_size": image_size,
@@ -88,8 +91,12 @@ def bench_embedding(arch: str, image_size: int, n_frames: int, batch_size: int, 
         "bare_forward_fps": round(bare_fps, 1),
         "embed_dataset_fps": round(pipe_fps, 1),
         "overhead": round(bare_fps / pipe_fps - 1.0, 4),
-        "bare_times_s": [round(t, 3) for t in bare_times],
-        "pipeline_times_s": [round(t, 3) for t in pipe_times],
+        # frames per CPU second (user + sys): insensitive to other processes' load when --threads 1
+        "bare_forward_cpu_fps": round(bare_cpu_fps, 1),
+        "embed_dataset_cpu_fps": round(pipe_cpu_fps, 1),
+        "overhead_cpu": round(bare_cpu_fps / pipe_cpu_fps - 1.0, 4),
+        "bare_wall_cpu_s": [[round(t, 3), round(c, 3)] for t, c in bare_times],
+        "pipeline_wall_cpu_s": [[round(t, 3), round(c, 3)] for t, c in pipe_times],
     }
 
 
@@ -118,9 +125,9 @@ def bench_cluster(n_frames: int, n_traj: int, dim: int) -> dict:
     embeddings = make_embeddings(n_frames, n_traj, dim)
     gen_s = time.perf_counter() - start
     config = ClusterConfig(n_skills=8)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     result = extract_skills(embeddings, config)
-    total = time.perf_counter() - start
+    total, cpu_total = time.perf_counter() - start, time.process_time() - cpu_start
     stats = result.stats
     return {
         "n_frames": int(sum(len(e) for e in embeddings)),
@@ -129,6 +136,9 @@ def bench_cluster(n_frames: int, n_traj: int, dim: int) -> dict:
         "config": config.to_dict(),
         "generate_s": round(gen_s, 2),
         "extract_total_s": round(total, 2),
+        # CPU seconds of this process (user + sys, all threads): on an otherwise idle 2-core machine the wall time
+        # is at most this, whatever other processes do to the wall time here
+        "extract_cpu_s": round(cpu_total, 2),
         "extract_without_silhouette_s": round(total - stats["timings"]["silhouette_s"], 2),
         "timings_s": {k: round(v, 2) for k, v in stats["timings"].items()},
         "algorithm": stats["fit"]["algorithm"],
@@ -163,7 +173,9 @@ def main() -> None:
         pass
     report: dict = {"machine": platform.processor() or platform.machine(), "threads": args.threads, "torch": torch.__version__}
     if not args.skip_embed:
-        report["embedding"] = bench_embedding(args.arch, args.image_size, args.frames, args.batch_size, args.repeats, args.device)
+        report["embedding"] = bench_embedding(
+            args.arch, args.image_size, args.frames, args.batch_size, args.repeats, args.device
+        )
         print("embedding:", report["embedding"], flush=True)
     if not args.skip_cluster:
         report["clustering"] = bench_cluster(args.n_frames, args.n_traj, args.dim)

@@ -7,14 +7,16 @@ On one machine, in one run, in environment steps per second:
 (c) ``sac_sps``: SB3 ``SAC("MlpPolicy")`` on the flat env (one update per env step).
 
 Targets: (b) >= 0.85 (a) and (b) >= 3 (c). (b) and (c) are timed after their warm-up (``learning_starts``), so the
-numbers are the steady state with updates. The library is random-initialised with the paper's sizes (8 skills,
-z_dim 5, LSTM 128, 4-layer priors of 128, max length 30) unless ``--library`` gives a trained one; the mean skill
-length ``tau`` is reported because (b) depends on it.
+numbers are the steady state with updates. The three are measured in interleaved rounds and the medians reported
+(ratios: the median of the per-round ratios), so that a shared machine's changing load hits all of them alike.
+The library is random-initialised with the paper's sizes (8 skills, z_dim 5, LSTM 128, 4-layer priors of 128,
+max length 30) unless ``--library`` gives a trained one; the mean skill length ``tau`` is reported because (b)
+depends on it.
 
 Usage::
 
     python benchmarks/throughput.py [--env sb3_extract/KitchenMKBL-v0 | --env toy] [--steps 3000] [--sac-steps 300]
-        [--library PATH] [--threads 2] [--device cpu]
+        [--rounds 5] [--library PATH] [--threads 1] [--device cpu]
 
 The last line printed is one JSON object with every number.
 """
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import statistics
 import time
 from typing import Any
 
@@ -58,35 +61,39 @@ def paper_sized_library(env: gym.Env, seed: int) -> SkillLibrary:
     return SkillLibrary(SkillModel(config), env.action_space.low, env.action_space.high)
 
 
-def raw_env_sps(env_id: str, steps: int, seed: int) -> float:
-    env = make_env(env_id)
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
-    return steps / (time.perf_counter() - start)
+class RawEnv:
+    """The inner env stepped with random actions, timed in chunks."""
+
+    def __init__(self, env_id: str, seed: int) -> None:
+        self.env = make_env(env_id)
+        self.env.reset(seed=seed)
+        self.env.action_space.seed(seed)
+
+    def sps(self, steps: int) -> float:
+        start = time.perf_counter()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = self.env.step(self.env.action_space.sample())
+            if terminated or truncated:
+                self.env.reset()
+        return steps / (time.perf_counter() - start)
 
 
-def timed_learn(model: Any, warmup: int, steps: int) -> tuple[float, int]:
-    """Learn ``warmup`` steps untimed (warm-up, first updates), then ``steps`` timed: env steps/s and steps done."""
-    model.learn(warmup)
+def learner_sps(model: Any, steps: int) -> float:
+    """Env steps/s of ``model.learn`` continued for ``steps`` more env steps."""
     before = model.num_timesteps
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
-    elapsed = time.perf_counter() - start
-    return (model.num_timesteps - before) / elapsed, model.num_timesteps - before
+    return (model.num_timesteps - before) / (time.perf_counter() - start)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default=KITCHEN, help=f"gymnasium env id, or 'toy' (default {KITCHEN})")
-    parser.add_argument("--steps", type=int, default=3000, help="timed env steps for raw env and PriorSAC")
-    parser.add_argument("--sac-steps", type=int, default=300, help="timed env steps for SB3 SAC (slow)")
+    parser.add_argument("--steps", type=int, default=3000, help="timed env steps for raw env and PriorSAC (all rounds)")
+    parser.add_argument("--sac-steps", type=int, default=300, help="timed env steps for SB3 SAC (slow; all rounds)")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved measurement rounds (medians reported)")
     parser.add_argument("--library", default=None, help="a trained skill library (default: random, paper-sized)")
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1: no oversubscription on a shared CPU)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
@@ -99,28 +106,38 @@ def main() -> None:
         print(f"cannot make {env_id} ({error}); falling back to the toy env")
         env_id = "toy"
 
-    raw = raw_env_sps(env_id, args.steps, args.seed)
-    print(f"(a) raw env: {raw:.1f} steps/s")
-
+    raw_env = RawEnv(env_id, args.seed)
     inner = make_env(env_id)
     library = SkillLibrary.load(args.library) if args.library else paper_sized_library(inner, args.seed)
-    skill_env = SkillEnvWrapper(inner, library, gamma=0.99)
-    prior_sac = PriorSAC("SkillPolicy", skill_env, seed=args.seed, device=args.device)  # default settings
-    prior_sps, prior_steps = timed_learn(prior_sac, prior_sac.learning_starts + 10 * library.max_skill_len, args.steps)
-    mean_tau = float(np.mean(prior_sac._skill_len_buffer))
-    print(f"(b) PriorSAC: {prior_sps:.1f} env steps/s over {prior_steps} steps (mean skill length {mean_tau:.1f})")
+    prior_sac = PriorSAC("SkillPolicy", SkillEnvWrapper(inner, library, gamma=0.99), seed=args.seed, device=args.device)
+    sac = SAC("MlpPolicy", make_env(env_id), seed=args.seed, device=args.device)  # both with default settings
+    # warm-up (learning_starts) untimed, so that the timed part is the steady state with updates
+    prior_sac.learn(prior_sac.learning_starts + 10 * library.max_skill_len)
+    sac.learn(sac.learning_starts + 50)
 
-    sac = SAC("MlpPolicy", make_env(env_id), seed=args.seed, device=args.device)  # default settings
-    sac_sps, sac_steps = timed_learn(sac, sac.learning_starts + 50, args.sac_steps)
-    print(f"(c) SB3 SAC: {sac_sps:.1f} env steps/s over {sac_steps} steps")
+    # the machine may be shared: interleave the three measurements in rounds and report medians
+    rounds: dict[str, list[float]] = {"raw": [], "prior_sac": [], "sac": []}
+    for i in range(args.rounds):
+        rounds["raw"].append(raw_env.sps(args.steps // args.rounds))
+        rounds["prior_sac"].append(learner_sps(prior_sac, args.steps // args.rounds))
+        rounds["sac"].append(learner_sps(sac, args.sac_steps // args.rounds))
+        print(f"round {i}: " + ", ".join(f"{key} {values[-1]:.1f}" for key, values in rounds.items()))
+    raw, prior_sps, sac_sps = (statistics.median(rounds[key]) for key in ("raw", "prior_sac", "sac"))
+    ratio_raw = statistics.median(p / r for p, r in zip(rounds["prior_sac"], rounds["raw"], strict=True))
+    ratio_sac = statistics.median(p / q for p, q in zip(rounds["prior_sac"], rounds["sac"], strict=True))
+    mean_tau = float(np.mean(prior_sac._skill_len_buffer))
+    print(f"(a) raw env: {raw:.1f} steps/s")
+    print(f"(b) PriorSAC: {prior_sps:.1f} env steps/s (mean skill length {mean_tau:.1f})")
+    print(f"(c) SB3 SAC: {sac_sps:.1f} env steps/s")
 
     result = {
         "env": env_id,
         "raw_env_sps": round(raw, 1),
         "prior_sac_sps": round(prior_sps, 1),
         "sac_sps": round(sac_sps, 1),
-        "prior_sac_over_raw": round(prior_sps / raw, 3),
-        "prior_sac_over_sac": round(prior_sps / sac_sps, 2),
+        "prior_sac_over_raw": round(ratio_raw, 3),
+        "prior_sac_over_sac": round(ratio_sac, 2),
+        "rounds": {key: [round(v, 1) for v in values] for key, values in rounds.items()},
         "mean_skill_length": round(mean_tau, 2),
         "library": args.library or "random, paper-sized",
         "threads": args.threads,

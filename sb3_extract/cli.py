@@ -25,7 +25,7 @@ from sb3_extract.commands import load_commands
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sb3-extract",
-        description="EXTRACT skills for Stable-Baselines3: extract skills from offline data, pretrain and fine-tune skill libraries.",
+        description="EXTRACT skills for Stable-Baselines3: extract skills from offline data, pretrain and fine-tune them.",
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="debug log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -45,7 +45,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 success, 2 bad input or usage)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose == 0 else logging.DEBUG, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose == 0 else logging.DEBUG, format="%(levelname)s %(name)s: %(message)s"
+    )
     if args.command is None:
         parser.print_help()
         return 2

@@ -150,6 +150,7 @@ class LanguageEmbedder:
                 instructions=np.array(instructions, dtype=str),
                 embeddings=np.stack([self._cache[s] for s in instructions]).astype(np.float32),
             )
+            os.chmod(tmp, 0o644)  # mkstemp makes the file private; the cache is meant to be shared
             os.replace(tmp, self.cache_path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -232,4 +233,57 @@ def default_embedder(model: str | os.PathLike | None = None, cache_path: str | o
     return _DEFAULT_EMBEDDERS[key]
 
 
-__all__ = ["MINILM_DIM", "LanguageEmbedder", "bundled_model_path", "default_embedder"]
+def instruction_embeddings(dataset: Any, embedder: LanguageEmbedder | None = None) -> np.ndarray:
+    """
+    One embedding per trajectory of a dataset, from each trajectory's ``language`` instruction (what
+    ``pretrain_library(..., language_embeddings=...)`` and ``sb3-extract pretrain --language_embeddings`` take).
+
+    :param dataset: a ``TrajectoryDataset`` whose trajectories carry ``language`` (e.g. from LIBERO's ``problem_info``)
+    :param embedder: the embedder (default: the shared bundled all-MiniLM-L6-v2 one)
+    :return: ``(n_trajectories, dim)`` float32
+    :raises ValueError: naming the trajectories without an instruction
+    """
+    missing = [getattr(t, "name", "") or str(i) for i, t in enumerate(dataset) if not getattr(t, "language", None)]
+    if missing:
+        shown = ", ".join(missing[:5]) + (" ..." if len(missing) > 5 else "")
+        raise ValueError(
+            f"{len(missing)} trajectories have no language instruction ({shown}); LIBERO-style HDF5 files keep it in "
+            "data.attrs['problem_info']['language_instruction']"
+        )
+    embedder = embedder if embedder is not None else default_embedder()
+    return embedder.embed([t.language for t in dataset])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m sb3_extract.language DATASET OUT.npy``: save the per-trajectory instruction embeddings."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m sb3_extract.language", description=main.__doc__)
+    parser.add_argument("dataset", help="dataset file (.hdf5 in the LIBERO/robomimic layout, or .npz)")
+    parser.add_argument("out", help="output .npy file, (n_trajectories, dim) float32")
+    parser.add_argument("--model", default=None, help="local sentence-transformers model (default: bundled all-MiniLM-L6-v2)")
+    parser.add_argument("--cache", default=None, help="optional .npz cache of embeddings per instruction")
+    args = parser.parse_args(argv)
+    from sb3_extract.offline.datasets import load_dataset
+
+    path = Path(args.dataset).expanduser()
+    kwargs: dict[str, Any] = {"load_images": False} if path.suffix.lower() in (".hdf5", ".h5") else {}
+    dataset = load_dataset(path, **kwargs)
+    try:
+        vectors = instruction_embeddings(dataset, LanguageEmbedder(args.model, cache_path=args.cache))
+    finally:
+        dataset.close()
+    out = Path(args.out).expanduser()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp.npy")
+    np.save(tmp, vectors)
+    os.replace(tmp, out)
+    print(f"{len(vectors)} instruction embeddings ({len(set(t.language for t in dataset))} distinct) -> {out}")
+    return 0
+
+
+__all__ = ["MINILM_DIM", "LanguageEmbedder", "bundled_model_path", "default_embedder", "instruction_embeddings"]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -140,7 +140,7 @@ def plot_embedding_pca(
         raise ValueError("No embeddings to plot: the list is empty")
     if len(embeddings) != len(labels):
         raise ValueError(f"{len(embeddings)} embedding arrays but {len(labels)} label arrays: give one per trajectory")
-    for i, (emb, lab) in enumerate(zip(embeddings, labels)):
+    for i, (emb, lab) in enumerate(zip(embeddings, labels, strict=True)):
         if np.ndim(emb) != 2 or len(emb) != len(lab):
             raise ValueError(
                 f"Trajectory {i}: embeddings of shape {np.shape(emb)} and labels of shape {np.shape(lab)} do not align "
@@ -223,7 +223,8 @@ def plot_skill_lengths(
 
     positions = np.arange(k)
     boxes = ax_box.boxplot([per_skill[s] if len(per_skill[s]) else [np.nan] for s in range(k)], positions=positions,
-                           widths=0.6, patch_artist=True, showfliers=True)
+                           widths=0.6, patch_artist=True, showfliers=True,
+                           medianprops={"color": "black", "linewidth": 1.5})
     for s, patch in enumerate(boxes["boxes"]):
         patch.set_facecolor(colors[s])
         patch.set_alpha(0.8)
@@ -266,7 +267,7 @@ def plot_length_summary(stats: Mapping[str, Any], path: str | os.PathLike, title
         if counts[skill].any():
             ax_hist.bar(x, counts[skill], bottom=bottom, color=colors[skill], label=f"skill {skill}")
             bottom += counts[skill]
-    ax_hist.set_xticks(x, [f"{a}" if b - a == 1 else f"{a}-{b - 1}" for a, b in zip(edges[:-1], edges[1:])], fontsize=8)
+    ax_hist.set_xticks(x, [f"{a}" if b - a == 1 else f"{a}-{b - 1}" for a, b in zip(edges[:-1], edges[1:], strict=True)], fontsize=8)
     ax_hist.set_xlabel("segment length (steps)")
     ax_hist.set_ylabel("segments")
     ax_hist.set_title(f"{int(counts.sum())} segments (from the extraction statistics)", fontsize=10)
@@ -564,7 +565,7 @@ def plot_learning_curve(
         curve = run if isinstance(run, LearningCurve) else load_learning_curve(run, source)
         color = cmap(i % 10)
         if curve.source == "monitor":
-            ax.scatter(curve.steps, curve.returns, s=6, color=color, alpha=0.25, linewidths=0)
+            ax.scatter(curve.steps, curve.returns, s=10, color=color, alpha=0.4, linewidths=0)
             ax.plot(curve.steps, _rolling_mean(curve.returns, window), color=color, linewidth=2,
                     label=f"{label} (training episodes, mean of {min(window, len(curve))})")
         elif curve.source == "evaluations":

@@ -34,8 +34,9 @@ def make_dataset(
         frames = None
         if images:
             # frame t is filled with the value t (mod 256): frame-stacking tests read the step back
-            frames = np.broadcast_to((np.arange(length) % 256).astype(np.uint8)[:, None, None, None],
-                                     (length, image_size, image_size, 3)).copy()
+            frames = np.broadcast_to(
+                (np.arange(length) % 256).astype(np.uint8)[:, None, None, None], (length, image_size, image_size, 3)
+            ).copy()
         trajectories.append(
             Trajectory(
                 observations=obs,
@@ -63,5 +64,14 @@ def extract(dataset: TrajectoryDataset, n_skills: int = 2):
     return extract_skills(embeddings, ClusterConfig(n_skills=n_skills, smoothing_window=3, n_init=1))
 
 
-TINY = dict(hidden_dim=16, prior_hidden_dim=16, prior_layers=2, image_features_dim=16, z_dim=2, max_len=8,
-            batch_size=8, progress_bar=False, tensorboard=False)
+TINY = dict(
+    hidden_dim=16,
+    prior_hidden_dim=16,
+    prior_layers=2,
+    image_features_dim=16,
+    z_dim=2,
+    max_len=8,
+    batch_size=8,
+    progress_bar=False,
+    tensorboard=False,
+)

@@ -150,3 +150,18 @@ def test_bad_input():
         ClusterConfig.from_dict({"n_skill": 3})
     with pytest.raises(ValueError, match="not fitted"):
         SkillClusterer(ClusterConfig()).predict(trajs)
+
+
+def test_pipeline_from_dataset_with_state_embedder():
+    """Trajectories -> 'state' embedder -> extract_skills: the ablation path needs no weights."""
+    from sb3_extract.offline import Trajectory, TrajectoryDataset, embed_dataset, make_embedder, validate
+
+    trajs, truth = _skill_trajectories(n_traj=4, dim=6, seed=5)
+    ds = TrajectoryDataset([Trajectory(e, np.zeros((len(e), 2)), name=f"d{i}") for i, e in enumerate(trajs)])
+    ds = validate(ds, min_length=ClusterConfig().smoothing_window)
+    embeddings = embed_dataset(ds, make_embedder("state"), progress=False)
+    result = extract_skills(embeddings, ClusterConfig(n_skills=3, min_segment_length=4))
+    assert [len(lab) for lab in result.labels] == ds.lengths.tolist()
+    # three planted phases per trajectory -> three segments each, all at least 4 steps long
+    assert len(result.segments) == 3 * len(ds) and min(len(s) for s in result.segments) >= 4
+    assert result.stats["n_short_segments"] == 0

@@ -64,6 +64,9 @@ def test_vector_embedders():
         np.testing.assert_array_equal(a, traj.actions)
         assert s.dtype == np.float32
     assert isinstance(make_embedder("state"), Embedder)
+    for embedder in (make_embedder("state", key="states"), make_embedder("proprio", n_dims=4), make_embedder("action")):
+        spec = embedder.spec()  # what a library records to rebuild the embedder later
+        assert make_embedder(spec["name"], **spec["kwargs"]).config() == embedder.config()
     with pytest.raises(ValueError, match="selects column 20"):
         make_embedder("proprio", n_dims=21).embed(np.zeros((2, 12)))
     with pytest.raises(ValueError, match="Unknown embedder"):
@@ -151,6 +154,8 @@ def test_r3m_embeds_like_r3m(r3m18_checkpoint):
         expected = convnet(x).numpy()
     np.testing.assert_allclose(out, expected, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(embedder.embed(frames[0]), expected[:1], rtol=1e-4, atol=1e-4)  # single frame
+    spec = embedder.spec()
+    assert make_embedder(spec["name"], **spec["kwargs"]).config() == embedder.config()
     resized = R3MEmbedder(path, image_size=48, device="cpu")
     assert resized.preprocess(torch.zeros(2, 3, 32, 32)).shape == (2, 3, 48, 48)
     with pytest.raises(ValueError, match="holds a resnet18"):
@@ -260,6 +265,10 @@ def test_clip_loader_with_stand_in_open_clip(tmp_path, monkeypatch):
     embedder = make_embedder("clip", model_name="ViT-B-32", pretrained=str(weights), device="cpu", batch_size=2)
     assert calls == {"name": "ViT-B-32", "pretrained": str(weights), "device": "cpu"}
     assert embedder.dim == 6 and isinstance(embedder, CLIPEmbedder)
+    assert embedder.spec() == {
+        "name": "clip",
+        "kwargs": {"model_name": "ViT-B-32", "pretrained": str(weights), "normalize": True},
+    }
     frames = np.full((5, 32, 48, 3), 255, dtype=np.uint8)
     out = embedder.embed(frames)
     assert out.shape == (5, 6)
@@ -275,3 +284,42 @@ def test_clip_loader_with_stand_in_open_clip(tmp_path, monkeypatch):
             types.SimpleNamespace(create_model=lambda *a, **k: (_ for _ in ()).throw(OSError("offline"))),
         )
         make_embedder("clip", pretrained="openai")
+
+
+def test_r3m_on_lazy_hdf5_images(r3m18_checkpoint, tmp_path):
+    """LIBERO layout -> lazily read, flipped frames -> R3M embeddings, batch by batch."""
+    import h5py
+
+    from sb3_extract.offline import load_hdf5
+
+    path, _ = r3m18_checkpoint
+    rng = np.random.default_rng(3)
+    frames = rng.integers(0, 256, size=(9, 16, 16, 3), dtype=np.uint8)
+    with h5py.File(tmp_path / "demo.hdf5", "w") as f:
+        g = f.create_group("data/demo_0")
+        g.create_dataset("actions", data=rng.normal(size=(9, 7)))
+        g.create_dataset("obs/joint_states", data=rng.normal(size=(9, 7)))
+        g.create_dataset("obs/agentview_rgb", data=frames)
+    embedder = make_embedder("r3m", checkpoint=path, device="cpu")
+    with load_hdf5(tmp_path / "demo.hdf5") as ds:
+        (emb,) = embed_dataset(ds, embedder, batch_size=4, progress=False)
+    np.testing.assert_allclose(emb, embedder.embed(frames[:, ::-1].copy()), rtol=1e-5, atol=1e-5)
+
+
+def test_sharded_embedding_merges(tmp_path, monkeypatch):
+    ds = _dataset(n=5)
+    embedder = make_embedder("proprio", n_dims=4)
+    direct = embed_dataset(ds, embedder, progress=False)
+    parts = [embed_dataset(ds, embedder, cache_dir=tmp_path, progress=False, shard=(r, 2)) for r in range(2)]
+    assert [len(p) for p in parts] == [3, 2]  # trajectories 0, 2, 4 and 1, 3
+    np.testing.assert_array_equal(parts[1][0], direct[1])
+    assert len(list(tmp_path.glob("proprio-*-shard*of2.npz"))) == 2
+
+    def fail(*args, **kwargs):
+        raise AssertionError("embedding recomputed although all shards are cached")
+
+    monkeypatch.setattr(embedder, "embed", fail)
+    merged = embed_dataset(ds, embedder, cache_dir=tmp_path, progress=False)
+    assert all(np.array_equal(a, b) for a, b in zip(merged, direct, strict=True))
+    with pytest.raises(ValueError, match="rank < world"):
+        embed_dataset(ds, embedder, shard=(2, 2), progress=False)

@@ -80,3 +80,30 @@ def test_missing_packages_name_the_extra(monkeypatch):
     emb = LanguageEmbedder(model="some-model-name")
     with pytest.raises(ImportError, match=r"sb3-extract\[language\]"):
         emb.embed(["anything"])
+
+
+def _dataset(instructions):
+    from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
+
+    return TrajectoryDataset(
+        [Trajectory(np.zeros((3, 2)), np.zeros((3, 1)), language=text, name=f"demo_{i}") for i, text in enumerate(instructions)]
+    )
+
+
+def test_instruction_embeddings_and_command(embedder, tmp_path, capsys):
+    from sb3_extract.language import instruction_embeddings, main
+
+    dataset = _dataset([INSTRUCTIONS[0], INSTRUCTIONS[2], INSTRUCTIONS[0]])
+    vectors = instruction_embeddings(dataset, embedder)
+    np.testing.assert_array_equal(vectors, embedder.embed([INSTRUCTIONS[0], INSTRUCTIONS[2], INSTRUCTIONS[0]]))
+    with pytest.raises(ValueError, match="demo_1"):
+        instruction_embeddings(_dataset([INSTRUCTIONS[0], None]), embedder)
+    # the command answers from a cache written with the loaded model (no second model load)
+    cache = tmp_path / "cache.npz"
+    writer = LanguageEmbedder(cache_path=cache)
+    writer._model = embedder.model
+    writer.embed(INSTRUCTIONS)
+    dataset.to_npz(tmp_path / "demos.npz")
+    assert main([str(tmp_path / "demos.npz"), str(tmp_path / "out" / "lang.npy"), "--cache", str(cache)]) == 0
+    np.testing.assert_array_equal(np.load(tmp_path / "out" / "lang.npy"), vectors)
+    assert "3 instruction embeddings (2 distinct)" in capsys.readouterr().out

@@ -106,6 +106,17 @@ def test_training_reduces_loss(tmp_path):
     assert library.stats["pretrain"]["steps"] == history[-1]["step"]
 
 
+def test_worker_processes_give_the_same_model(tmp_path):
+    dataset = make_dataset(n_traj=4, length=16)
+    extraction = extract(dataset)
+    libraries = [
+        pretrain_library(dataset, extraction, PretrainConfig(epochs=2, num_workers=workers, **TINY), tmp_path / f"w{workers}")
+        for workers in (0, 2)
+    ]
+    for key, value in libraries[0].model.state_dict().items():
+        assert th.equal(libraries[1].model.state_dict()[key], value), key
+
+
 def test_image_and_language_priors(tmp_path):
     dataset = make_dataset(n_traj=3, length=12, images=True, language=True)
     language = np.stack([np.eye(3, dtype=np.float32)[int(t.language[-1])] for t in dataset])
@@ -136,13 +147,14 @@ def test_resume_after_interruption_loses_no_epoch(tmp_path):
         pretrain_library(dataset, extraction, config, tmp_path / "cut")
 
     epochs_seen = []
-    resumed = pretrain_library(dataset, extraction, config, tmp_path / "cut", resume=True,
-                               callback=lambda epoch, metrics: epochs_seen.append(epoch))
+    resumed = pretrain_library(
+        dataset, extraction, config, tmp_path / "cut", resume=True, callback=lambda epoch, metrics: epochs_seen.append(epoch)
+    )
     assert epochs_seen == [3, 4]  # continued after the last finished epoch
     history = json.loads((tmp_path / "cut" / "history.json").read_text())
     full_history = json.loads((tmp_path / "full" / "history.json").read_text())
     assert [h["epoch"] for h in history] == [1, 2, 3, 4]
-    for mine, theirs in zip(history, full_history):
+    for mine, theirs in zip(history, full_history, strict=True):
         assert mine["train/total"] == pytest.approx(theirs["train/total"], rel=1e-5)
     # same RNG stream, same data order: identical weights to the uninterrupted run
     for key, value in reference.model.state_dict().items():
@@ -151,6 +163,33 @@ def test_resume_after_interruption_loses_no_epoch(tmp_path):
     # a checkpoint of another configuration is not silently resumed
     with pytest.raises(ValueError, match="fingerprint"):
         pretrain_library(dataset, extraction, PretrainConfig(epochs=5, **{**TINY, "z_dim": 3}), tmp_path / "cut", resume=True)
+
+
+def test_keyboard_interrupt_mid_epoch_resumes_from_last_finished_epoch(tmp_path, monkeypatch):
+    dataset = make_dataset(n_traj=6, length=24)
+    extraction = extract(dataset)
+    config = PretrainConfig(epochs=3, val_fraction=0.0, **{**TINY, "batch_size": 4})
+    reference = pretrain_library(dataset, extraction, config, tmp_path / "full")
+    calls = {"n": 0}
+    original = SkillWindows.__getitem__
+    batches_per_epoch = -(-len(extraction.segments) // 4)
+    assert batches_per_epoch >= 2
+
+    def flaky(self, indices):
+        calls["n"] += 1
+        if calls["n"] == batches_per_epoch + 2:  # second batch of the second epoch
+            raise KeyboardInterrupt
+        return original(self, indices)
+
+    monkeypatch.setattr(SkillWindows, "__getitem__", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        pretrain_library(dataset, extraction, config, tmp_path / "cut")
+    assert [p.name for p in list_checkpoints(tmp_path / "cut")] == ["epoch_00001.pt"]
+    monkeypatch.setattr(SkillWindows, "__getitem__", original)
+    resumed = pretrain_library(dataset, extraction, config, tmp_path / "cut", resume=True)
+    assert resumed.stats["pretrain"]["epochs"] == 3
+    for key, value in reference.model.state_dict().items():
+        th.testing.assert_close(resumed.model.state_dict()[key], value)
 
 
 def test_bad_input_raises_and_leaves_outputs_intact(tmp_path):

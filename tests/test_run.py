@@ -89,6 +89,20 @@ def test_options(kwargs):
         assert not np.isclose(model.log_alpha_z.exp().item(), 0.5)
 
 
+def test_overlapped_updates_match_sequential_count(tmp_path):
+    # fixed-length skills (tau = 5): 300 env steps are 60 decisions; updates are due once num_timesteps > 40,
+    # i.e. after decisions 9..60, whether they run between skills or while the next skill executes
+    counts = []
+    for overlap in (True, False):
+        env = skill_env(use_progress=False)
+        path = tmp_path / f"library_{overlap}"
+        env.library.save(path)
+        model = PriorSAC("SkillPolicy", env, library=str(path), overlap_updates=overlap, seed=0, **FAST).learn(300)
+        assert model.num_timesteps == 300 and model.num_decisions == 60
+        counts.append(model._n_updates)
+    assert counts == [52, 52]
+
+
 def test_single_skill_is_spirl():
     # K = 1, fixed-length skills, auto-tuned alpha_z: the SPiRL baseline as a configuration
     env = skill_env(n_skills=1, use_progress=False)
@@ -152,6 +166,20 @@ def test_policy_starts_as_the_prior_and_priors_stay_frozen():
     assert all(th.equal(library_before[k], v) for k, v in env.library.model.state_dict().items())
     assert any(not th.equal(actor_before[k], v) for k, v in model.actor.state_dict().items())
     assert not any(p.requires_grad for p in model.policy.prior.parameters())
+
+
+def test_critic_per_skill_matches_one_argument_per_call():
+    env = skill_env()
+    critic = PriorSAC("SkillPolicy", env, seed=0, **FAST).critic
+    obs = th.as_tensor(np.stack([env.reset(seed=i)[0] for i in range(4)]))
+    z = th.randn(4, 3, 2)
+    per_skill = critic.per_skill(obs, z)
+    for q_net_index, q_values in enumerate(per_skill):
+        assert q_values.shape == (4, 3)
+        for d in range(3):
+            # head d evaluated at z_d equals column d of the all-heads pass at z_d
+            expected = critic(obs, z[:, d])[q_net_index][:, d]
+            assert th.allclose(q_values[:, d], expected, atol=1e-6)
 
 
 def test_logs_callbacks_and_progress_bar(tmp_path):

@@ -10,15 +10,16 @@ breaking the other commands.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Callable
 
 COMMAND_MODULES: list[str] = [
     "sb3_extract.commands.extract",
     "sb3_extract.commands.pretrain",
     "sb3_extract.commands.finetune",
     "sb3_extract.commands.inspect",
+    "sb3_extract.commands.report",
 ]
 """Modules implementing subcommands, in the order ``--help`` lists them."""
 

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 from pathlib import Path
 from typing import Any
 
 NO_DATASET_HINT = (
-    "pass --dataset PATH (a .npz or .hdf5 file, or a local Minari dataset id/folder); "
-    "the default scripted kitchen dataset"
+    "pass --dataset PATH (a .npz or .hdf5 file, or a local Minari dataset id/folder); the default scripted kitchen dataset"
 )
 
 
@@ -18,7 +18,7 @@ def default_dataset_spec() -> str:
     :raises FileNotFoundError: telling the user to pass ``--dataset`` when it is not available
     """
     try:
-        from sb3_extract.envs import kitchen_data
+        kitchen_data = importlib.import_module("sb3_extract.envs.kitchen_data")
     except ImportError as error:
         raise FileNotFoundError(f"No dataset given: {NO_DATASET_HINT} is unavailable ({error}).") from error
     path = Path(kitchen_data.default_dataset_path())
@@ -26,7 +26,7 @@ def default_dataset_spec() -> str:
         raise FileNotFoundError(
             f"No dataset given and the default scripted kitchen dataset {path} has not been generated: "
             f"{NO_DATASET_HINT.split(';')[0]}, or generate it with "
-            "sb3_extract.envs.kitchen_data.generate_kitchen_dataset()."
+            f"`python -m sb3_extract.envs.kitchen_data --out {path}` (or `sb3-extract demo`)."
         )
     return str(path)
 
@@ -42,5 +42,9 @@ def open_dataset(spec: str | None, kwargs: dict[str, Any] | None = None) -> tupl
 
 
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="FILE.yaml", default=None,
-                        help="YAML file of options (keys are the option names below; unknown keys raise)")
+    parser.add_argument(
+        "--config",
+        metavar="FILE.yaml",
+        default=None,
+        help="YAML file of options (keys are the option names below; unknown keys raise)",
+    )

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import types
 import typing
 from pathlib import Path
@@ -19,22 +20,36 @@ import yaml
 _MISSING = dataclasses.MISSING
 
 
-def _field_help(cls: type, name: str) -> str:
-    # field docstrings are not kept at run time: read them from the class source (best effort)
+@functools.cache
+def _class_field_docs(klass: type) -> dict[str, str]:
+    """Field docstrings of one dataclass (the string literal after each annotated field), read from its source once."""
+    import ast
     import inspect
+    import textwrap
 
-    for klass in cls.__mro__:  # inherited fields carry their docstring in the base class
-        if not dataclasses.is_dataclass(klass):
-            continue
-        try:
-            lines = inspect.getsource(klass).splitlines()
-        except (OSError, TypeError):
-            continue
-        for i, line in enumerate(lines):
-            if line.strip().startswith(f"{name}:") and i + 1 < len(lines):
-                doc = lines[i + 1].strip()
-                if doc.startswith('"""'):
-                    return doc.strip('"').strip()
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(klass)))
+    except (OSError, TypeError, SyntaxError):
+        return {}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    docs = {}
+    for node, following in zip(body[:-1], body[1:], strict=True):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(following, ast.Expr)
+            and isinstance(following.value, ast.Constant)
+            and isinstance(following.value.value, str)
+        ):
+            docs[node.target.id] = " ".join(following.value.value.split())
+    return docs
+
+
+def _field_help(cls: type, name: str) -> str:
+    # field docstrings are not kept at run time; inherited fields carry theirs in a base class
+    for klass in cls.__mro__:
+        if dataclasses.is_dataclass(klass) and name in _class_field_docs(klass):
+            return _class_field_docs(klass)[name]
     return ""
 
 
@@ -86,13 +101,23 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type, skip: tu
         default = field.default if field.default is not _MISSING else None
         if field.default is _MISSING and field.default_factory is not _MISSING:  # type: ignore[misc]
             default = field.default_factory()  # type: ignore[misc]
-        help_text = f"{help_text} (default: {default!r})" if field.default is not _MISSING or default else help_text
-        if tp is bool and not optional:
-            group.add_argument(flag, dest=field.name, action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS,
-                               help=help_text)
+        if field.default is _MISSING and field.default_factory is _MISSING:  # type: ignore[misc]
+            help_text = f"{help_text} (required, here or in --config)"
         else:
-            group.add_argument(flag, dest=field.name, type=_parser_for(tp, optional, flag[2:]), default=argparse.SUPPRESS,
-                               metavar=field.name.upper(), help=help_text)
+            help_text = f"{help_text} (default: {default!r})"
+        if tp is bool and not optional:
+            group.add_argument(
+                flag, dest=field.name, action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS, help=help_text
+            )
+        else:
+            group.add_argument(
+                flag,
+                dest=field.name,
+                type=_parser_for(tp, optional, flag[2:]),
+                default=argparse.SUPPRESS,
+                metavar=field.name.upper(),
+                help=help_text,
+            )
 
 
 def load_yaml_config(path: str | Path | None) -> dict[str, Any]:
@@ -128,8 +153,11 @@ def resolve(args: argparse.Namespace, classes: list[type], yaml_values: dict[str
     for cls in classes:
         names = {f.name for f in dataclasses.fields(cls)}
         values = {k: v for k, v in given.items() if k in names}
-        missing = [f.name for f in dataclasses.fields(cls)
-                   if f.name not in values and f.default is _MISSING and f.default_factory is _MISSING]  # type: ignore[misc]
+        missing = [
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.name not in values and f.default is _MISSING and f.default_factory is _MISSING
+        ]  # type: ignore[misc]
         if missing:
             raise ValueError(f"Missing required option(s) {', '.join('--' + m.replace('_', '-') for m in missing)}")
         try:

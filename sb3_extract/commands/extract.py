@@ -68,12 +68,17 @@ def run(args: argparse.Namespace) -> int:
     cache = None if options.cache_dir is None else Path(options.cache_dir).expanduser()
     embeddings = embed_dataset(kept, embedder, options.embed_batch_size, cache, options.progress_bar)
     result = extract_skills(embeddings, cluster_config)
-    embedder_config = embedder.config() if callable(getattr(embedder, "config", None)) else {}
+    config_fn = getattr(embedder, "config", None)
+    embedder_config = config_fn() if callable(config_fn) else {}
     metadata = {
         "dataset": {"spec": spec, "kwargs": options.dataset_kwargs, "metadata": dataset.metadata()},
         "kept_trajectories": kept_indices,
-        "embedder": {"name": options.embedder, "kwargs": options.embedder_kwargs, "dim": int(embedder.dim),
-                     "config": embedder_config},
+        "embedder": {
+            "name": options.embedder,
+            "kwargs": options.embedder_kwargs,
+            "dim": int(embedder.dim),
+            "config": embedder_config,
+        },
         "cluster_config": cluster_config.to_dict(),
         "options": {k: v for k, v in vars(options).items()},
     }

@@ -34,6 +34,8 @@ class FinetuneOptions:
     """Continue an interrupted run from its last checkpoint in --out."""
     language_embeddings: str | None = None
     """.npy file of (n_trajectories, D) instruction embeddings if the library's priors take language."""
+    language_model: str | None = None
+    """Embed each trajectory's instruction with this sentence-transformers model ('default': all-MiniLM-L6-v2)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         config,
         Path(options.out).expanduser(),
         embedder_kwargs=options.embedder_kwargs,
-        language_embeddings=load_language(options.language_embeddings),
+        language_embeddings=load_language(options.language_embeddings, options.language_model, dataset),
         resume=options.resume,
     )
     losses = library.stats["finetune"]["final_losses"]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,8 @@ class PretrainOptions:
     """Continue an interrupted run from its last checkpoint in --out."""
     language_embeddings: str | None = None
     """.npy file of (n_trajectories, D) instruction embeddings for language-conditioned priors."""
+    language_model: str | None = None
+    """Embed each trajectory's instruction with this sentence-transformers model ('default': all-MiniLM-L6-v2)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,7 +43,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_dataclass_arguments(parser, PretrainConfig)
 
 
-def load_language(path: str | None) -> np.ndarray | None:
+def load_language(path: str | None, model: str | None = None, dataset: Any = None) -> np.ndarray | None:
+    """Per-trajectory instruction embeddings from a ``.npy`` file or computed with a sentence-transformers model.
+
+    :param path: ``.npy`` file of shape ``(n_trajectories, D)``
+    :param model: ``'default'`` (bundled all-MiniLM-L6-v2) or a local sentence-transformers model folder
+    :param dataset: the trajectories whose ``language`` instructions ``model`` embeds
+    """
+    if path is not None and model is not None:
+        raise ValueError("Pass either --language-embeddings or --language-model, not both")
+    if model is not None:
+        try:
+            from sb3_extract.language import default_embedder, instruction_embeddings
+
+            return instruction_embeddings(dataset, default_embedder(None if model == "default" else model))
+        except ImportError as error:
+            raise ValueError(f"--language-model needs the language extra: {error}") from error
     if path is None:
         return None
     file = Path(path).expanduser()
@@ -56,7 +73,9 @@ def dataset_for_extraction(meta: dict[str, Any], spec: str | None, kwargs: dict[
     dataset, resolved = open_dataset(spec or recorded.get("spec"), recorded.get("kwargs", {}) if kwargs is None else kwargs)
     kept = meta.get("kept_trajectories", list(range(len(dataset))))
     if kept and max(kept) >= len(dataset):
-        raise ValueError(f"Dataset {resolved} has {len(dataset)} trajectories, the extraction refers to trajectory {max(kept)}")
+        raise ValueError(
+            f"Dataset {resolved} has {len(dataset)} trajectories, the extraction refers to trajectory {max(kept)}"
+        )
     dataset = dataset.subset(kept) if len(kept) != len(dataset) else dataset
     lengths = [len(t) for t in dataset]
     if lengths != [len(lab) for lab in labels]:
@@ -79,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         extraction,
         config,
         Path(options.out).expanduser(),
-        language_embeddings=load_language(options.language_embeddings),
+        language_embeddings=load_language(options.language_embeddings, options.language_model, dataset),
         embedder=meta.get("embedder"),
         resume=options.resume,
     )

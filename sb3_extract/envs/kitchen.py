@@ -276,6 +276,17 @@ class KitchenTaskEnv(gym.Env):
     def close(self) -> None:
         self.kitchen.close()
 
+    def set_tasks(self, tasks: Sequence[str]) -> None:
+        """
+        Change the ordered subtasks (takes effect at the next ``reset``); the number of subtasks may only change
+        with ``obs_type="state"``, whose observation does not depend on them.
+        """
+        tasks = validate_tasks(tasks)
+        if self.obs_type == "dict" and sum(len(SUBTASK_INDICES[t]) for t in tasks) != len(self._desired_goal):
+            raise ValueError("With obs_type='dict' the new subtasks must have the same goal size as the old ones")
+        self.tasks = tasks
+        self._desired_goal = np.concatenate([SUBTASK_GOALS[t] for t in self.tasks])
+
     # ------------------------------------------------------------------ simulator state
     @property
     def state_observation(self) -> np.ndarray:

@@ -238,6 +238,13 @@ class RobosuiteEnv(gym.Env):
             context.con.free()
             context._set_mujoco_context_and_buffers()
 
+    def _make_current(self) -> None:
+        # robosuite renders into whichever GL context is current: with several envs in one process (or one closed
+        # before), frames would come from another env's buffers
+        context = getattr(self._env.sim, "_render_context_offscreen", None)
+        if context is not None:
+            context.gl_ctx.make_current()
+
     def _language(self, embedding: Any, model: str | None) -> np.ndarray:
         if embedding is not None:
             vector = np.asarray(embedding, dtype=np.float32)
@@ -287,12 +294,35 @@ class RobosuiteEnv(gym.Env):
         """:return: the flattened simulator state ``[time, qpos, qvel]`` (robomimic/LIBERO ``states``)."""
         return np.asarray(self._env.sim.get_state().flatten(), dtype=np.float64)
 
+    def set_sim_state(self, state: np.ndarray) -> Any:
+        """
+        Restore a state from :meth:`get_sim_state` (e.g. a dataset's ``states[t]``) and re-read every observable.
+        The frame stack is refilled with the frame of this state alone, as at a reset.
+
+        :return: the observation in this state
+        :raises ValueError: if the vector has the wrong size for this task
+        """
+        state = np.asarray(state, dtype=np.float64)
+        expected = self.get_sim_state().shape
+        if state.shape != expected:
+            raise ValueError(f"Simulator state has shape {state.shape}, expected {expected} ([time, qpos, qvel])")
+        self._make_current()
+        self._env.sim.set_state_from_flattened(state)
+        self._env.sim.forward()
+        self._raw = dict(self._env._get_observations(force_update=True))
+        if self.use_camera:
+            frame = self._frame(self._raw)
+            self._frames.clear()
+            self._frames.extend([frame] * self.frame_stack)
+        return self._observation()
+
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
         if seed is not None:
             # robosuite's placement samplers and robot noise share this Generator object: re-seed it in place
             self._env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+        self._make_current()
         self._raw = dict(self._env.reset())
         self._steps = 0
         self._needs_reset = False
@@ -310,6 +340,7 @@ class RobosuiteEnv(gym.Env):
             raise ValueError(f"{self.task} actions have shape {self.action_space.shape}, got {action.shape}")
         if not np.isfinite(action).all():
             raise ValueError(f"Action contains NaN or inf: {action}")
+        self._make_current()
         raw, _, _, _ = self._env.step(np.clip(action, self.action_space.low, self.action_space.high))
         self._raw = dict(raw)
         self._steps += 1
@@ -326,6 +357,7 @@ class RobosuiteEnv(gym.Env):
             return None
         if self.use_camera and self._raw:  # the frame of the latest observation, already rendered
             return np.asarray(self._raw[f"{self.camera}_image"])[::-1].copy()
+        self._make_current()
         frame = self._env.sim.render(camera_name=self.camera, width=self.image_size, height=self.image_size)
         return np.asarray(frame)[::-1].copy()
 

@@ -324,8 +324,8 @@ class SkillClusterer:
     def _features(self, embeddings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         _check_embeddings(embeddings, self.config.smoothing_window)
         features, duplicate = compute_differences(embeddings, self.config.diff)
-        # cheap test first (a sum is non-finite if any entry is); the exact scan only to report where
-        if not np.isfinite(features.sum(dtype=np.float64)) and not np.all(np.isfinite(features)):
+        # cheap test first (a sum is non-finite if any entry is, or on overflow); the exact scan decides
+        if not np.isfinite(features.sum()) and not np.all(np.isfinite(features)):
             row = int(np.flatnonzero(~np.isfinite(features).all(axis=1))[0])
             raise ValueError(f"Embeddings contain NaN/inf (first at stacked row {row}); check the dataset and embedder.")
         return features, duplicate
@@ -349,8 +349,10 @@ class SkillClusterer:
         if cfg.n_skills > n:
             raise ValueError(f"n_skills={cfg.n_skills} is larger than the number of frames to cluster ({n}).")
         # distinct rows are counted only for small data (sorting 10^5 x 2048 rows is not free)
-        train = features if weight is None else features[weight > 0]
-        n_distinct = len(np.unique(train, axis=0)) if n <= 20_000 else n
+        if n <= 20_000:
+            n_distinct = len(np.unique(features if weight is None else features[weight > 0], axis=0))
+        else:
+            n_distinct = n
         if cfg.n_skills > n_distinct:
             raise ValueError(f"n_skills={cfg.n_skills} is larger than the number of distinct frames ({n_distinct}).")
         use_minibatch = cfg.minibatch if cfg.minibatch is not None else n > cfg.minibatch_threshold
@@ -435,7 +437,7 @@ class SkillClusterer:
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = self.to_arrays()
         meta = {"format": _FORMAT, "config": self.config.to_dict(), "fit_info": self.fit_info}
-        _atomic_write(path, lambda f: np.savez(f, **arrays))
+        _atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
         _atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta, indent=2).encode()))
         return path
 

@@ -725,7 +725,12 @@ def validate(
                 )
         if check_images and (traj.images is None) != (first.images is None):
             raise ValueError(f"Dataset {dataset.source!r}: trajectory {i} ({traj.name!r}) differs in having images.")
-        if check_images and traj.images is not None and tuple(traj.images.shape[1:]) != tuple(first.images.shape[1:]):
+        if (
+            check_images
+            and traj.images is not None
+            and first.images is not None
+            and tuple(traj.images.shape[1:]) != tuple(first.images.shape[1:])
+        ):
             raise ValueError(
                 f"Dataset {dataset.source!r}: trajectory {i} ({traj.name!r}) has images of shape "
                 f"{tuple(traj.images.shape[1:])}, trajectory {kept[0]} has {tuple(first.images.shape[1:])}."

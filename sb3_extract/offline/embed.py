@@ -52,7 +52,13 @@ _CACHE_FORMAT = "sb3_extract.embeddings/1"
 
 @runtime_checkable
 class Embedder(Protocol):
-    """Anything with a ``name``, an output ``dim`` and ``embed(batch) -> (N, dim) float32``."""
+    """Anything with a ``name``, an output ``dim`` and ``embed(batch) -> (N, dim) float32``.
+
+    Optional members used when present: ``input_key`` (trajectory field to read, default ``'images'``),
+    ``config()`` (JSON dict identifying the embedder in cache keys) and ``spec()`` (``{'name', 'kwargs'}`` that
+    :func:`make_embedder` rebuilds it from). The built-in embedders have all three. For ``state`` and ``action``
+    without ``indices``, ``dim`` is 0 until the first call (it is the data's width).
+    """
 
     name: str
     dim: int
@@ -89,6 +95,10 @@ class _VectorEmbedder:
             "indices": None if self.indices is None else self.indices.tolist(),
         }
 
+    def spec(self) -> dict[str, Any]:
+        """``{'name', 'kwargs'}`` such that ``make_embedder(spec['name'], **spec['kwargs'])`` rebuilds this embedder."""
+        return {"name": self.name, "kwargs": {"indices": None if self.indices is None else self.indices.tolist()}}
+
     def embed(self, frames_or_batch: Any) -> np.ndarray:
         batch = np.asarray(frames_or_batch, dtype=np.float32)
         if batch.ndim == 1:
@@ -120,6 +130,11 @@ class StateEmbedder(_VectorEmbedder):
             raise ValueError(f"state embedder key must be 'observations' or 'states', got {key!r}")
         super().__init__(indices)
         self.input_key = key
+
+    def spec(self) -> dict[str, Any]:
+        spec = super().spec()
+        spec["kwargs"]["key"] = self.input_key
+        return spec
 
 
 class ProprioEmbedder(_VectorEmbedder):
@@ -384,6 +399,11 @@ class R3MEmbedder(_ImageEmbedder):
             "image_size": self.image_size,
         }
 
+    def spec(self) -> dict[str, Any]:
+        """``{'name', 'kwargs'}`` for :func:`make_embedder` (the device is left to the caller)."""
+        kwargs = {"checkpoint": str(self.checkpoint), "arch": self.arch, "image_size": self.image_size}
+        return {"name": self.name, "kwargs": kwargs}
+
     def preprocess(self, batch: torch.Tensor) -> torch.Tensor:
         """``(N, 3, H, W)`` float 0..255 -> ImageNet-normalised input of the convnet."""
         if self.image_size is not None and batch.shape[-2:] != (self.image_size, self.image_size):
@@ -516,6 +536,11 @@ class CLIPEmbedder(_ImageEmbedder):
     def config(self) -> dict[str, Any]:
         return {"name": self.name, "model": self.model_name, "pretrained": self.pretrained, "normalize": self.normalize}
 
+    def spec(self) -> dict[str, Any]:
+        """``{'name', 'kwargs'}`` for :func:`make_embedder` (the device is left to the caller)."""
+        kwargs = {"model_name": self.model_name, "pretrained": self.pretrained, "normalize": self.normalize}
+        return {"name": self.name, "kwargs": kwargs}
+
     def preprocess(self, batch: torch.Tensor) -> torch.Tensor:
         """``(N, 3, H, W)`` float 0..255 -> resized, centre-cropped, normalised model input."""
         h, w = batch.shape[-2:]
@@ -592,46 +617,128 @@ def _split(flat: np.ndarray, lengths: Sequence[int]) -> list[np.ndarray]:
     return np.split(flat, np.cumsum(lengths)[:-1]) if len(lengths) else []
 
 
+def _write_cache(path: Path, flat: np.ndarray, lengths: Sequence[int], indices: Sequence[int], key: str, config: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                embeddings=flat,
+                lengths=np.asarray(lengths, dtype=np.int64),
+                indices=np.asarray(indices, dtype=np.int64),
+                key=np.array(key),
+                embedder=np.array(json.dumps(config, sort_keys=True)),
+                format=np.array(_CACHE_FORMAT),
+            )
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    logger.info("Embeddings cached at %s", path)
+
+
+def _read_cache(path: Path, key: str, lengths: Sequence[int]) -> np.ndarray | None:
+    if not path.is_file():
+        return None
+    with np.load(path, allow_pickle=False) as data:
+        if str(data["key"]) == key and data["lengths"].tolist() == list(lengths):
+            return data["embeddings"]
+    logger.warning("Cache %s does not match the dataset; recomputing.", path)
+    return None
+
+
+def _merge_shards(cache_dir: Path, prefix: str, key: str, lengths: Sequence[int]) -> np.ndarray | None:
+    """Assemble the full embedding array from a complete set of shard caches ``<prefix>-shard<r>of<W>.npz``."""
+    by_world: dict[int, dict[int, Path]] = {}
+    for path in cache_dir.glob(f"{prefix}-shard*of*.npz"):
+        rank_s, _, world_s = path.stem.rsplit("-shard", 1)[1].partition("of")
+        if rank_s.isdigit() and world_s.isdigit():
+            by_world.setdefault(int(world_s), {})[int(rank_s)] = path
+    for world, shards in sorted(by_world.items()):
+        if sorted(shards) != list(range(world)):
+            continue
+        offsets = np.r_[0, np.cumsum(lengths)]
+        flat: np.ndarray | None = None
+        for rank in range(world):
+            indices = list(range(rank, len(lengths), world))
+            part = _read_cache(shards[rank], key, [lengths[i] for i in indices])
+            if part is None:
+                flat = None
+                break
+            if flat is None:
+                flat = np.empty((int(offsets[-1]), part.shape[1]), dtype=np.float32)
+            pieces = _split(part, [lengths[i] for i in indices])
+            for i, piece in zip(indices, pieces, strict=True):
+                flat[offsets[i] : offsets[i + 1]] = piece
+        if flat is not None:
+            logger.info("Embeddings merged from %d shard caches", world)
+            return flat
+    return None
+
+
 def embed_dataset(
     dataset: TrajectoryDataset,
     embedder: Embedder,
     batch_size: int = 256,
     cache_dir: str | Path | None = None,
     progress: bool = True,
+    shard: tuple[int, int] | None = None,
 ) -> list[np.ndarray]:
     """Embed every step of every trajectory.
 
     With ``cache_dir``, results are stored as ``<cache_dir>/<embedder>-<hash>.npz`` keyed by
-    :func:`dataset_fingerprint`, so a second run on the same data and embedder loads them instead.
+    :func:`dataset_fingerprint` (dataset content + embedder config), so a second run on the same data and
+    embedder loads them instead of embedding again.
+
+    Sharding (one process per GPU or machine): ``shard=(rank, world)`` embeds only trajectories
+    ``rank, rank + world, ...``, caches them as ``<embedder>-<hash>-shard<rank>of<world>.npz`` and returns
+    those trajectories' embeddings. A later unsharded call with the same ``cache_dir`` merges a complete set
+    of shard caches instead of recomputing.
 
     :param dataset: the trajectories
     :param embedder: any :class:`Embedder`; its ``input_key`` chooses the trajectory field
     :param batch_size: steps read and embedded at once
     :param cache_dir: folder for the cache, or ``None``
     :param progress: show a tqdm progress bar (frames)
-    :return: one ``(T_i, D)`` float32 array per trajectory (views into one array)
+    :param shard: ``(rank, world)`` to embed one shard, or ``None`` for the whole dataset
+    :return: one ``(T_i, D)`` float32 array per trajectory (of the shard, if sharded), views into one array
     """
     if len(dataset) == 0:
         raise ValueError("Cannot embed an empty dataset.")
-    lengths = [len(t) for t in dataset]
+    all_lengths = [len(t) for t in dataset]
+    if shard is None:
+        indices = list(range(len(dataset)))
+    else:
+        rank, world = shard
+        if not 0 <= rank < world:
+            raise ValueError(f"shard must be (rank, world) with 0 <= rank < world, got {shard}")
+        indices = list(range(rank, len(dataset), world))
+    lengths = [all_lengths[i] for i in indices]
     cache_path: Path | None = None
+    key = ""
     if cache_dir is not None:
         cache_dir = Path(cache_dir)
         key = dataset_fingerprint(dataset, embedder)
-        cache_path = cache_dir / f"{embedder.name}-{key[:24]}.npz"
-        if cache_path.is_file():
-            with np.load(cache_path, allow_pickle=False) as data:
-                if str(data["key"]) == key and data["lengths"].tolist() == lengths:
-                    logger.info("Embeddings loaded from cache %s", cache_path)
-                    return _split(data["embeddings"], lengths)
-            logger.warning("Cache %s does not match the dataset; recomputing.", cache_path)
+        prefix = f"{embedder.name}-{key[:24]}"
+        cache_path = cache_dir / (f"{prefix}.npz" if shard is None else f"{prefix}-shard{shard[0]}of{shard[1]}.npz")
+        cached = _read_cache(cache_path, key, lengths)
+        if cached is None and shard is None:
+            cached = _merge_shards(cache_dir, prefix, key, lengths)
+            if cached is not None:
+                _write_cache(cache_path, cached, lengths, indices, key, _embedder_config(embedder))
+        if cached is not None:
+            logger.info("Embeddings loaded from cache %s", cache_path)
+            return _split(cached, lengths)
 
     from tqdm.auto import tqdm
 
     flat: np.ndarray | None = None
     offset = 0
     with tqdm(total=sum(lengths), unit="frame", desc=f"embed[{embedder.name}]", disable=not progress) as bar:
-        for i, traj in enumerate(dataset):
+        for i in indices:
+            traj = dataset[i]
             source = _source(traj, i, embedder)
             for a in range(0, len(traj), batch_size):
                 out = embedder.embed(source[a : a + batch_size])
@@ -640,25 +747,9 @@ def embed_dataset(
                 flat[offset : offset + len(out)] = out
                 offset += len(out)
                 bar.update(len(out))
-    assert flat is not None and offset == len(flat)
-
+    if flat is None:  # an empty shard
+        return []
+    assert offset == len(flat)
     if cache_path is not None:
-        cache_path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=cache_path.name + ".", suffix=".tmp", dir=cache_path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(
-                    f,
-                    embeddings=flat,
-                    lengths=np.asarray(lengths, dtype=np.int64),
-                    key=np.array(key),
-                    embedder=np.array(json.dumps(_embedder_config(embedder), sort_keys=True)),
-                    format=np.array(_CACHE_FORMAT),
-                )
-            os.replace(tmp, cache_path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        logger.info("Embeddings cached at %s", cache_path)
+        _write_cache(cache_path, flat, lengths, indices, key, _embedder_config(embedder))
     return _split(flat, lengths)

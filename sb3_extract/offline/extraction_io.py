@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_extract.offline.checkpoints import jsonable
 from sb3_extract.offline.cluster import ExtractionResult, Segment, SkillClusterer
-from sb3_extract.offline.pretrain import jsonable
 
 EXTRACTION_FORMAT = "sb3-extract-extraction"
 EXTRACTION_VERSION = 1
@@ -98,10 +98,14 @@ def load_extraction(folder: str | Path) -> tuple[ExtractionResult, dict[str, Any
     """Read an extraction folder: the :class:`ExtractionResult` and its metadata."""
     folder = Path(folder)
     if not (folder / "extraction.json").is_file():
-        raise FileNotFoundError(f"No extraction at {folder} (expected {folder / 'extraction.json'}); run `sb3-extract extract` first.")
+        raise FileNotFoundError(
+            f"No extraction at {folder} (expected {folder / 'extraction.json'}); run `sb3-extract extract` first."
+        )
     meta = json.loads((folder / "extraction.json").read_text())
     if meta.get("format") != EXTRACTION_FORMAT or int(meta.get("format_version", 0)) > EXTRACTION_VERSION:
-        raise ValueError(f"{folder / 'extraction.json'} is not a readable sb3-extract extraction (format {meta.get('format')!r})")
+        raise ValueError(
+            f"{folder / 'extraction.json'} is not a readable sb3-extract extraction (format {meta.get('format')!r})"
+        )
     segments = read_segments_csv(folder / "segments.csv")
     with np.load(folder / "labels.npz", allow_pickle=False) as data:
         flat, lengths = data["labels"], data["lengths"]

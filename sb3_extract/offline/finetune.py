@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from sb3_extract.library import SkillLibrary
+from sb3_extract.offline.checkpoints import check_output_dir, jsonable, run_fingerprint, write_json
 from sb3_extract.offline.pretrain import (
     LIBRARY_DIR,
     TrainConfig,
@@ -27,12 +28,8 @@ from sb3_extract.offline.pretrain import (
     _language_array,
     _segment_stats,
     build_windows,
-    check_output_dir,
-    jsonable,
-    run_fingerprint,
     train_skill_model,
     trainable_copy,
-    write_json,
 )
 from sb3_extract.offline.segments import check_segments, segments_to_array
 
@@ -95,7 +92,8 @@ def label_with_library(
         raise ValueError(f"The library's clustering has {clusterer.config.n_skills} skills but its model {library.n_skills}")
     if embeddings is None:
         embedder = embedder if embedder is not None else _embedder_from_library(library, embedder_kwargs)
-        embeddings = embed_dataset(dataset, embedder, batch_size=batch_size, cache_dir=cache_dir, progress=progress)
+        cache = None if cache_dir is None else Path(cache_dir)
+        embeddings = embed_dataset(dataset, embedder, batch_size=batch_size, cache_dir=cache, progress=progress)
     if len(embeddings) != len(dataset):
         raise ValueError(f"Got embeddings of {len(embeddings)} trajectories for a dataset of {len(dataset)}")
     labels = clusterer.predict(embeddings)
@@ -148,13 +146,21 @@ def finetune_library(
             f"{library.config.action_dim}-d actions: fine-tune on demos of the robot/action space the library was "
             "pretrained on."
         )
-    if dataset.action_low is not None and dataset.action_high is not None and not (
-        np.allclose(dataset.action_low, library.action_low) and np.allclose(dataset.action_high, library.action_high)
+    if (
+        dataset.action_low is not None
+        and dataset.action_high is not None
+        and not (np.allclose(dataset.action_low, library.action_low) and np.allclose(dataset.action_high, library.action_high))
     ):
         logger.warning("The dataset's action bounds differ from the library's; the library's bounds are kept.")
     if segments is None:
         _, segments = label_with_library(
-            library, dataset, embeddings, embedder, embedder_kwargs, config.embed_batch_size, config.cache_dir,
+            library,
+            dataset,
+            embeddings,
+            embedder,
+            embedder_kwargs,
+            config.embed_batch_size,
+            config.cache_dir,
             config.progress_bar,
         )
     seg_array = segments_to_array(segments)
@@ -169,7 +175,7 @@ def finetune_library(
     if rank == 0:
         write_json(out / "train_config.json", {"kind": "finetune", "config": config.to_dict(), "base_library": library.path})
         _write_segments(out / "segments.csv", seg_array)
-    result = train_skill_model(model, train_windows, val_windows, config, out, fingerprint, resume, callback)
+    result = train_skill_model(model, train_windows, val_windows, config, out, fingerprint, resume, callback, desc="finetune")
 
     final = result.history[-1] if result.history else {}
     stats = dict(library.stats)
@@ -207,4 +213,3 @@ def _write_segments(path: Path, segments: np.ndarray) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     write_segments_csv(tmp, [Segment(*map(int, row)) for row in segments])
     os.replace(tmp, path)
-

@@ -12,7 +12,7 @@ minimising the model's single loss (see :mod:`sb3_extract.skill_model`)
 with AdamW. The output folder holds::
 
     library/            the final SkillLibrary (SkillLibrary.load reads it)
-    checkpoints/        epoch_00005.pt ... (model, optimizer, epoch, step, RNG state; written atomically)
+    checkpoints/        epoch_00005.pt ... (model, optimizer, epoch, step, RNG state; see offline.checkpoints)
     tensorboard/        scalars train/*, val/*, time/samples_per_s
     history.json        per-epoch train and validation losses
     train_config.json   the configuration used
@@ -30,12 +30,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
 import json
 import logging
 import os
-import re
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -50,20 +47,36 @@ from torch.utils.data import BatchSampler, DataLoader, DistributedSampler
 
 from sb3_extract.library import SkillLibrary
 from sb3_extract.nets import ObsSpec
+from sb3_extract.offline.checkpoints import (
+    CHECKPOINT_DIR,
+    CHECKPOINT_FORMAT,
+    check_output_dir,
+    jsonable,
+    list_checkpoints,
+    load_latest_checkpoint,
+    run_fingerprint,
+    save_checkpoint,
+    write_json,
+)
 from sb3_extract.offline.segments import SkillWindows, batch_to, check_segments, obs_spec_for, segments_to_array
 from sb3_extract.skill_model import SkillModel, SkillModelConfig
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["PretrainConfig", "TrainConfig", "TrainResult", "pretrain_library", "train_skill_model", "split_segments"]
+__all__ = [
+    "PretrainConfig",
+    "TrainConfig",
+    "TrainResult",
+    "build_windows",
+    "check_output_dir",
+    "list_checkpoints",
+    "pretrain_library",
+    "split_segments",
+    "train_skill_model",
+    "trainable_copy",
+]
 
-CHECKPOINT_FORMAT = "sb3-extract-train-checkpoint"
-CHECKPOINT_DIR = "checkpoints"
 LIBRARY_DIR = "library"
-_CHECKPOINT_RE = re.compile(r"^epoch_(\d+)\.pt$")
-# fields that may change between an interrupted run and its resumption
-_RESUMABLE_FIELDS = {"epochs", "max_steps", "device", "num_workers", "progress_bar", "tensorboard", "checkpoint_interval",
-                     "keep_checkpoints", "log_interval"}
 
 
 @dataclass(frozen=True)
@@ -73,7 +86,7 @@ class TrainConfig:
     epochs: int = 100
     """Number of passes over the skill segments (one window per segment per epoch)."""
     max_steps: int | None = None
-    """Stop after this many gradient steps in total (None: run all epochs)."""
+    """Stop after this many gradient steps in total (None: run all epochs); the epoch it ends in counts as finished."""
     batch_size: int = 128
     """Windows per gradient step (per process under DDP)."""
     lr: float = 1e-3
@@ -241,104 +254,6 @@ class _LossModule(nn.Module):
         return self.model.loss(batch)
 
 
-# ------------------------------------------------------------------------------------------------ atomic files
-def _atomic_write_bytes(path: Path, write: Callable[[Any], None]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_json(path: Path, data: Any) -> None:
-    """Write JSON to ``path`` atomically (temporary file, then rename)."""
-    text = json.dumps(jsonable(data), indent=2, sort_keys=True).encode()
-    _atomic_write_bytes(path, lambda handle: handle.write(text))
-
-
-def jsonable(value: Any) -> Any:
-    """Convert numpy scalars/arrays (nested in dicts/lists) into plain JSON data."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-# ------------------------------------------------------------------------------------------------ checkpoints
-def list_checkpoints(out_dir: str | os.PathLike) -> list[Path]:
-    """Checkpoints in ``<out_dir>/checkpoints``, oldest first."""
-    folder = Path(out_dir) / CHECKPOINT_DIR
-    if not folder.is_dir():
-        return []
-    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _CHECKPOINT_RE.match(p.name))]
-    return [p for _, p in sorted(found)]
-
-
-def _save_checkpoint(out_dir: Path, state: dict[str, Any], keep: int) -> Path:
-    path = out_dir / CHECKPOINT_DIR / f"epoch_{state['epoch']:05d}.pt"
-    _atomic_write_bytes(path, lambda handle: th.save(state, handle))
-    for old in list_checkpoints(out_dir)[:-keep]:
-        old.unlink(missing_ok=True)
-    return path
-
-
-def _load_latest_checkpoint(out_dir: Path, fingerprint: str) -> dict[str, Any] | None:
-    for path in reversed(list_checkpoints(out_dir)):
-        try:
-            state = th.load(path, map_location="cpu", weights_only=True)
-        except Exception as error:  # a checkpoint that cannot be read is skipped for the one before it
-            logger.warning("Cannot read checkpoint %s (%s); trying an older one.", path, error)
-            continue
-        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-            logger.warning("%s is not an sb3-extract training checkpoint; skipped.", path)
-            continue
-        if state.get("fingerprint") != fingerprint:
-            raise ValueError(
-                f"Checkpoint {path} was written for different data or settings than this run (fingerprint mismatch). "
-                "Resume with the same dataset, segments and configuration, or use a new output folder."
-            )
-        logger.info("Resuming from %s (epoch %d, step %d)", path, state["epoch"], state["step"])
-        return state
-    return None
-
-
-def run_fingerprint(segments: np.ndarray, model_config: SkillModelConfig, config: TrainConfig, extra: Any = None) -> str:
-    """Hash of everything a resumed run must share with the interrupted one (data, model, optimisation)."""
-    digest = hashlib.sha256()
-    digest.update(np.ascontiguousarray(segments, dtype=np.int64).tobytes())
-    train = {k: v for k, v in config.to_dict().items() if k not in _RESUMABLE_FIELDS}
-    payload = {"model": model_config.to_dict(), "train": train, "extra": jsonable(extra)}
-    digest.update(json.dumps(payload, sort_keys=True, default=str).encode())
-    return digest.hexdigest()
-
-
-def check_output_dir(out_dir: str | os.PathLike, resume: bool) -> Path:
-    """Refuse to mix a new run into a folder holding another run's checkpoints (earlier outputs stay intact)."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"Output path {out} exists and is not a folder")
-    if not resume and list_checkpoints(out):
-        raise ValueError(
-            f"{out} already holds training checkpoints. Pass resume=True (--resume) to continue that run, "
-            "or choose a new output folder."
-        )
-    return out
-
-
 # ------------------------------------------------------------------------------------------------ splits and windows
 def split_segments(segments: np.ndarray, n_trajectories: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Split segments by trajectory: a seeded ``val_fraction`` of the trajectories (at least one, never all) is held out.
@@ -360,20 +275,30 @@ def split_segments(segments: np.ndarray, n_trajectories: int, val_fraction: floa
     return segments[~is_val], segments[is_val]
 
 
-def _loader(windows: SkillWindows, batch_size: int, shuffle: bool, seed: int, rank: int, world: int, num_workers: int) -> tuple[
-    DataLoader, DistributedSampler
-]:
+def _loader(
+    windows: SkillWindows,
+    batch_size: int,
+    shuffle: bool,
+    seed: int,
+    rank: int,
+    world: int,
+    num_workers: int,
+    pin_memory: bool = False,
+) -> tuple[DataLoader, DistributedSampler]:
     # DistributedSampler also serves one process (num_replicas=1) and makes shuffling depend only on (seed, epoch)
-    sampler = DistributedSampler(windows, num_replicas=world, rank=rank, shuffle=shuffle, seed=seed, drop_last=False)
+    sampler: DistributedSampler = DistributedSampler(
+        windows, num_replicas=world, rank=rank, shuffle=shuffle, seed=seed, drop_last=False
+    )
     batches = BatchSampler(sampler, batch_size=batch_size, drop_last=False)
     # the dataset builds whole batches itself (batch_size=None: no per-sample collate)
-    loader = DataLoader(windows, sampler=batches, batch_size=None, num_workers=num_workers)
+    loader = DataLoader(windows, sampler=batches, batch_size=None, num_workers=num_workers, pin_memory=pin_memory)
     return loader, sampler
 
 
-def _mean_losses(sums: dict[str, float], count: float, device: th.device, world: int) -> dict[str, float]:
+def _mean_losses(sums: dict[str, Any], count: float, device: th.device, world: int) -> dict[str, float]:
     keys = sorted(sums)
-    values = th.tensor([sums[k] for k in keys] + [count], dtype=th.float64, device=device)
+    parts = [th.as_tensor(sums[k], dtype=th.float64, device=device).reshape(1) for k in keys]
+    values = th.cat(parts + [th.tensor([count], dtype=th.float64, device=device)])
     if world > 1:
         dist.all_reduce(values)
     total = max(values[-1].item(), 1.0)
@@ -383,7 +308,7 @@ def _mean_losses(sums: dict[str, float], count: float, device: th.device, world:
 @th.no_grad()
 def evaluate(model: SkillModel, loader: DataLoader, device: th.device, world: int, seed: int) -> dict[str, float]:
     """Mean validation losses; the VAE noise uses a fixed seed and leaves the training RNG stream untouched."""
-    sums: dict[str, float] = {}
+    sums: dict[str, Any] = {}
     count = 0.0
     devices = [device] if device.type == "cuda" else []
     with th.random.fork_rng(devices=devices):
@@ -392,7 +317,7 @@ def evaluate(model: SkillModel, loader: DataLoader, device: th.device, world: in
             batch = batch_to(batch, device)
             size = float(batch["skill"].shape[0])
             for key, value in model.loss(batch).items():
-                sums[key] = sums.get(key, 0.0) + value.item() * size
+                sums[key] = sums.get(key, 0.0) + value * size
             count += size
     return _mean_losses(sums, count, device, world)
 
@@ -407,6 +332,7 @@ def train_skill_model(
     fingerprint: str,
     resume: bool = False,
     callback: Callable[[int, dict[str, float]], None] | None = None,
+    desc: str = "pretrain",
 ) -> TrainResult:
     """Train ``model`` in place on skill windows with AdamW, with validation, logging and checkpoints.
 
@@ -418,6 +344,7 @@ def train_skill_model(
     :param fingerprint: identity of data + settings (see :func:`run_fingerprint`); a checkpoint of another run raises
     :param resume: continue from the latest checkpoint in ``out_dir`` if there is one
     :param callback: called as ``callback(epoch, metrics)`` after each finished (and checkpointed) epoch
+    :param desc: label of the progress bar
     :return: the training history and counters
     """
     out = Path(out_dir)
@@ -433,7 +360,7 @@ def train_skill_model(
     optimizer = th.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
 
     start_epoch, step, history = 0, 0, []
-    state = _load_latest_checkpoint(out, fingerprint) if resume else None
+    state = load_latest_checkpoint(out, fingerprint) if resume else None
     if state is not None:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
@@ -446,12 +373,14 @@ def train_skill_model(
     resumed_from = start_epoch
 
     train_loader, train_sampler = _loader(
-        train_windows, config.batch_size, True, config.seed, rank, world, config.num_workers
+        train_windows, config.batch_size, True, config.seed, rank, world, config.num_workers, device.type == "cuda"
     )
     val_loader = None
     if val_windows is not None and len(val_windows):
         val_windows.set_epoch(0)
-        val_loader, _ = _loader(val_windows, config.batch_size, False, config.seed, rank, world, config.num_workers)
+        val_loader, _ = _loader(
+            val_windows, config.batch_size, False, config.seed, rank, world, config.num_workers, device.type == "cuda"
+        )
 
     writer = None
     if rank == 0 and config.tensorboard:
@@ -465,7 +394,7 @@ def train_skill_model(
     total_steps = (config.epochs - start_epoch) * steps_per_epoch
     if config.max_steps is not None:
         total_steps = max(0, min(total_steps, config.max_steps - step))
-    bar = tqdm(total=total_steps, unit="step", desc="pretrain", disable=rank != 0 or not config.progress_bar)
+    bar = tqdm(total=total_steps, unit="step", desc=desc, disable=rank != 0 or not config.progress_bar)
     run_samples, run_seconds = 0, 0.0
     try:
         epoch = start_epoch
@@ -473,7 +402,7 @@ def train_skill_model(
             model.train()
             train_windows.set_epoch(epoch)
             train_sampler.set_epoch(epoch)
-            sums: dict[str, float] = {}
+            sums: dict[str, Any] = {}
             count = 0.0
             t0 = time.perf_counter()
             for batch in train_loader:
@@ -485,8 +414,8 @@ def train_skill_model(
                     nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm)
                 optimizer.step()
                 size = float(batch["skill"].shape[0])
-                for key, value in losses.items():
-                    sums[key] = sums.get(key, 0.0) + value.item() * size
+                for key, value in losses.items():  # kept on the device: no host sync per step
+                    sums[key] = sums.get(key, 0.0) + value.detach() * size
                 count += size
                 step += 1
                 bar.update(1)
@@ -515,7 +444,7 @@ def train_skill_model(
             finished = epoch >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
             if epoch % config.checkpoint_interval == 0 or finished:
                 if rank == 0:
-                    _save_checkpoint(
+                    save_checkpoint(
                         out,
                         {
                             "format": CHECKPOINT_FORMAT,
@@ -607,7 +536,7 @@ def build_windows(
 ) -> tuple[SkillWindows, SkillWindows | None]:
     """Train/validation windows of a dataset's segments for a given model (split by trajectory)."""
     train_seg, val_seg = split_segments(segments, len(dataset), config.val_fraction, config.seed)
-    kwargs = {
+    kwargs: dict[str, Any] = {
         "n_skills": model_config.n_skills,
         "max_len": model_config.max_len,
         "obs_spec": model_config.obs_spec,
@@ -670,7 +599,9 @@ def pretrain_library(
     fingerprint = run_fingerprint(segments, model_config, config)
     rank, _, _ = _dist_info()
     if rank == 0:
-        write_json(out / "train_config.json", {"kind": "pretrain", "config": config.to_dict(), "model": model_config.to_dict()})
+        write_json(
+            out / "train_config.json", {"kind": "pretrain", "config": config.to_dict(), "model": model_config.to_dict()}
+        )
     result = train_skill_model(model, train_windows, val_windows, config, out, fingerprint, resume, callback)
 
     final = result.history[-1] if result.history else {}
@@ -685,7 +616,11 @@ def pretrain_library(
             "samples_per_s": result.samples_per_s,
         },
         "extraction": jsonable(getattr(extraction, "stats", {}) or {}),
-        "dataset": {"source": getattr(dataset, "source", ""), "n_trajectories": len(dataset), "total_steps": dataset.total_steps},
+        "dataset": {
+            "source": getattr(dataset, "source", ""),
+            "n_trajectories": len(dataset),
+            "total_steps": dataset.total_steps,
+        },
     }
     library = SkillLibrary(
         model.cpu(),

@@ -130,7 +130,9 @@ class _ObsGather:
                 raise ValueError("Nested dict observation specs are not supported")
             unknown = sorted(set(spec["keys"]) - {"state", "image", "language"})
             if unknown:
-                raise ValueError(f"Dict observation keys {unknown} cannot be built from a dataset: use 'state', 'image', 'language'")
+                raise ValueError(
+                    f"Dict observation keys {unknown} cannot be built from a dataset: use 'state', 'image', 'language'"
+                )
             for sub_key, sub in spec["keys"].items():
                 self._check(sub, top=False, key=sub_key)
         elif kind == "vector" and key == "language":
@@ -144,7 +146,8 @@ class _ObsGather:
         elif kind == "vector":
             if int(np.prod(spec["shape"])) != self.flat_obs.shape[1]:
                 raise ValueError(
-                    f"The observation spec wants {spec['shape']} vectors, the dataset has {self.flat_obs.shape[1]}-d observations"
+                    f"The observation spec wants {spec['shape']} vectors, "
+                    f"the dataset has {self.flat_obs.shape[1]}-d observations"
                 )
         elif kind == "image":
             channels, height, width = spec["shape"]
@@ -166,12 +169,14 @@ class _ObsGather:
         out = np.empty((len(traj), n_stack, frame_channels, height, width), dtype=np.uint8)
         back = np.arange(-n_stack + 1, 1)
         # one (lazy) read of n_stack frames per window; steps before the trajectory's start repeat frame 0
-        for row, (i, t) in enumerate(zip(traj.tolist(), local_start.tolist())):
+        for row, (i, t) in enumerate(zip(traj.tolist(), local_start.tolist(), strict=True)):
             frames = np.asarray(self.dataset[i].images[np.maximum(t + back, 0)])
             out[row] = frames.transpose(0, 3, 1, 2)
         return out.reshape(len(traj), channels, height, width)
 
-    def _one(self, spec: ObsSpec, key: str | None, traj: np.ndarray, local_start: np.ndarray, flat_start: np.ndarray) -> th.Tensor:
+    def _one(
+        self, spec: ObsSpec, key: str | None, traj: np.ndarray, local_start: np.ndarray, flat_start: np.ndarray
+    ) -> th.Tensor:
         if spec["type"] == "image":
             return th.from_numpy(self._images(spec, traj, local_start))
         if key == "language":

@@ -81,6 +81,15 @@ class SkillDistribution:
         rows = th.arange(skills.shape[0], device=skills.device)
         return skills, self.squash(self.mean[rows, skills])
 
+    def split(self, size: int) -> tuple[SkillDistribution, SkillDistribution]:
+        """The first ``size`` rows and the rest (e.g. a forward pass over observations and next observations)."""
+        first = SkillDistribution(self.logits[:size], self.mean[:size], self.log_std[:size], self.z_max)
+        rest = SkillDistribution(self.logits[size:], self.mean[size:], self.log_std[size:], self.z_max)
+        return first, rest
+
+    def detach(self) -> SkillDistribution:
+        return SkillDistribution(self.logits.detach(), self.mean.detach(), self.log_std.detach(), self.z_max)
+
     def kl(self, prior: SkillDistribution) -> tuple[th.Tensor, th.Tensor]:
         """``KL(pi_d || p_d)`` (B,) and ``KL(pi_z(.|s,d) || p_z(.|s,d))`` for every skill (B, K), summed over z dims."""
         return (
@@ -97,6 +106,8 @@ class SkillPriorPair(nn.Module):
     :param z_max: bound of the squashed argument
     :param trainable: whether the copies receive gradients (the actor) or not (the frozen priors)
     """
+
+    optimizer: th.optim.Optimizer
 
     def __init__(self, skill_prior: nn.Module, arg_prior: nn.Module, z_max: float, trainable: bool) -> None:
         super().__init__()
@@ -117,17 +128,47 @@ class SkillPriorPair(nn.Module):
         return SkillDistribution(self.skill_net(obs), mean, log_std, self.z_max)
 
 
+class SkillQNetwork(nn.Module):
+    """One critic ``Q(s, z) -> R^K`` whose argument joins at the last hidden layer (as DDPG's critic takes its action
+    at the second layer, Lillicrap et al. 2016):
+
+    ``h = f(s)`` (MLP of ``net_arch[:-1]``),  ``g = relu(W_h h + W_z z + b)`` (width ``net_arch[-1]``),  ``Q = W_q g + c``
+
+    so that evaluating all K skills at their own arguments costs one state pass plus a cheap (B, K, width) step.
+    """
+
+    def __init__(self, in_dim: int, n_skills: int, z_dim: int, net_arch: list[int], activation_fn: type[nn.Module]) -> None:
+        super().__init__()
+        self.trunk = nn.Sequential(*create_mlp(in_dim, -1, list(net_arch[:-1]), activation_fn))
+        trunk_dim = net_arch[-2] if len(net_arch) > 1 else in_dim
+        self.state_in = nn.Linear(trunk_dim, net_arch[-1])
+        self.arg_in = nn.Linear(z_dim, net_arch[-1], bias=False)
+        self.activation = activation_fn()
+        self.head = nn.Linear(net_arch[-1], n_skills)
+
+    def forward(self, features: th.Tensor, z: th.Tensor) -> th.Tensor:
+        """All heads at one argument per state: features (B, F), z (B, Z) -> (B, K)"""
+        return self.head(self.activation(self.state_in(self.trunk(features)) + self.arg_in(z)))
+
+    def per_skill(self, features: th.Tensor, z: th.Tensor) -> th.Tensor:
+        """Head d at argument z_d: features (B, F), z (B, K, Z) -> (B, K)"""
+        hidden = self.activation(self.state_in(self.trunk(features)).unsqueeze(1) + self.arg_in(z))  # (B, K, H)
+        return th.einsum("bkh,kh->bk", hidden, self.head.weight) + self.head.bias
+
+
 class SkillCritic(nn.Module):
-    """Twin critics ``Q_i(s, z) -> R^K`` (one head per skill) over a shared observation encoder.
+    """Twin critics ``Q_i(s, z) -> R^K`` (one head per skill, see :class:`SkillQNetwork`) over one observation encoder.
 
     :param obs_spec: observation spec of the library
     :param n_skills: number of skills K
     :param z_dim: argument size Z
-    :param net_arch: hidden layer sizes of each Q network
+    :param net_arch: hidden layer sizes of each Q network (the argument joins at the last one)
     :param activation_fn: activation between hidden layers
     :param n_critics: number of critics (2 for clipped double Q)
     :param image_features_dim: output size of the conv encoder for image observations
     """
+
+    optimizer: th.optim.Optimizer
 
     def __init__(
         self,
@@ -146,25 +187,19 @@ class SkillCritic(nn.Module):
             raise ValueError(f"net_arch must be a non-empty list of positive hidden sizes, e.g. [256, 256]; got {net_arch}")
         self.n_skills, self.z_dim = n_skills, z_dim
         self.encoder = ObsEncoder(obs_spec, image_features_dim)
-        self.q_networks = nn.ModuleList(
-            [
-                nn.Sequential(*create_mlp(self.encoder.out_dim + z_dim, n_skills, list(net_arch), activation_fn))
-                for _ in range(n_critics)
-            ]
+        self.q_networks: list[SkillQNetwork] = nn.ModuleList(  # type: ignore[assignment]
+            [SkillQNetwork(self.encoder.out_dim, n_skills, z_dim, list(net_arch), activation_fn) for _ in range(n_critics)]
         )
 
     def forward(self, obs: PyTorchObs, z: th.Tensor) -> tuple[th.Tensor, ...]:
         """All heads at one argument per state: ``z`` (B, Z) -> one (B, K) tensor per critic."""
-        q_input = th.cat([self.encoder(obs), z], dim=-1)
-        return tuple(q_net(q_input) for q_net in self.q_networks)
+        features = self.encoder(obs)
+        return tuple(q_net(features, z) for q_net in self.q_networks)
 
     def per_skill(self, obs: PyTorchObs, z: th.Tensor) -> tuple[th.Tensor, ...]:
         """``Q_i,d(s, z_d)`` with one argument per skill: ``z`` (B, K, Z) -> one (B, K) tensor per critic."""
         features = self.encoder(obs)
-        batch, n_skills, _ = z.shape
-        q_input = th.cat([features.unsqueeze(1).expand(-1, n_skills, -1), z], dim=-1)
-        # (B, K, K): row d holds all heads at z_d; keep head d of row d
-        return tuple(q_net(q_input).diagonal(dim1=1, dim2=2) for q_net in self.q_networks)
+        return tuple(q_net.per_skill(features, z) for q_net in self.q_networks)
 
 
 class SkillPolicy(BasePolicy):
@@ -179,7 +214,7 @@ class SkillPolicy(BasePolicy):
     :param activation_fn: activation of the critics
     :param n_critics: number of critics
     :param optimizer_class: optimizer of actor and critics
-    :param optimizer_kwargs: extra arguments of the optimizer
+    :param optimizer_kwargs: extra arguments of the optimizer (default for Adam: ``{"fused": True}``)
     """
 
     #: observation spec type this policy class is meant for (None: any)
@@ -201,6 +236,9 @@ class SkillPolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
+        if optimizer_kwargs is None and optimizer_class is th.optim.Adam:
+            # the fused Adam step is ~4x faster on CPU, where small updates are dominated by per-tensor overhead
+            optimizer_kwargs = {"fused": True}
         super().__init__(
             observation_space,
             action_space,
@@ -247,10 +285,10 @@ class SkillPolicy(BasePolicy):
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.critic_target.train(False)
-        self.actor.optimizer = self.optimizer_class(  # type: ignore[assignment]
+        self.actor.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.actor.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
-        self.critic.optimizer = self.optimizer_class(  # type: ignore[assignment]
+        self.critic.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.critic.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
 

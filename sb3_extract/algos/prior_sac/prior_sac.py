@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import os
+import pathlib
 import warnings
 from collections import deque
+from collections.abc import Iterable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -36,6 +40,13 @@ from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 
 SelfPriorSAC = TypeVar("SelfPriorSAC", bound="PriorSAC")
+
+
+def concat_obs(first: Any, second: Any) -> Any:
+    """Stack two observation batches (tensors or dicts of tensors) along the batch axis."""
+    if isinstance(first, dict):
+        return {key: th.cat([first[key], second[key]], dim=0) for key in first}
+    return th.cat([first, second], dim=0)
 
 
 class EnvStepProgressBar(ProgressBarCallback):
@@ -75,6 +86,10 @@ class PriorSAC(OffPolicyAlgorithm):
     ``total_timesteps``, ``learning_starts``, ``num_timesteps`` and ``time/fps`` count ENVIRONMENT steps (sum of
     ``tau``); ``train_freq``, ``gradient_steps``, ``buffer_size`` and callbacks' ``n_calls`` count decisions.
 
+    With ``overlap_updates`` (default) the updates due after a decision run in a worker thread while the next skill
+    executes, so a decision costs about ``max(skill execution, update)`` instead of their sum; runs stay
+    deterministic for a fixed seed unless the env draws from torch's or numpy's *global* random generators.
+
     :param policy: the policy model to use (``SkillPolicy``, ``CnnSkillPolicy``, ``MultiInputSkillPolicy``)
     :param env: the environment, wrapped by ``SkillEnvWrapper`` (can be ``None`` when loading a model)
     :param learning_rate: learning rate of Adam for actor, critics and ``alpha_z``
@@ -96,6 +111,8 @@ class PriorSAC(OffPolicyAlgorithm):
         argument for all critic heads (False, the paper's version)
     :param smdp: semi-MDP discounting (see above)
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
+    :param overlap_updates: run the gradient updates due after a rollout in a worker thread while the next skills
+        execute (the simulator and the torch ops release the GIL), instead of between them; off with VecNormalize
     :param library: the skill library (a ``SkillLibrary`` or its path); default: the one of the env's wrapper
     :param stats_window_size: window of episodes (and skills) averaged in the rollout logs
     :param tensorboard_log: the log location for tensorboard (if None, no logging)
@@ -138,6 +155,7 @@ class PriorSAC(OffPolicyAlgorithm):
         per_skill_args: bool = True,
         smdp: bool = True,
         target_update_interval: int = 1,
+        overlap_updates: bool = True,
         library: SkillLibrary | str | os.PathLike | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -154,7 +172,7 @@ class PriorSAC(OffPolicyAlgorithm):
             self._require_skill_env(env)
         super().__init__(
             policy=policy,
-            env=env,
+            env=env,  # type: ignore[arg-type]  # None when loading
             learning_rate=learning_rate,
             buffer_size=buffer_size,
             learning_starts=learning_starts,
@@ -185,6 +203,9 @@ class PriorSAC(OffPolicyAlgorithm):
         self.per_skill_args = per_skill_args
         self.smdp = smdp
         self.target_update_interval = target_update_interval
+        self.overlap_updates = overlap_updates
+        self._update_executor: ThreadPoolExecutor | None = None
+        self._pending_gradient_steps = 0
         self.library = library
         self.library_path: str | None = None
         self.log_alpha_z: th.Tensor | None = None
@@ -317,7 +338,7 @@ class PriorSAC(OffPolicyAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        optimizers: list[th.optim.Optimizer] = [self.actor.optimizer, self.critic.optimizer]
         if self.alpha_z_optimizer is not None:
             optimizers.append(self.alpha_z_optimizer)
         self._update_learning_rate(optimizers)
@@ -330,10 +351,14 @@ class PriorSAC(OffPolicyAlgorithm):
             skills = data.actions[:, 0].round().long()
             args = data.actions[:, 1:]
 
-            # pi(.|s) and the KLs to the frozen priors: KL_d (B,), KL_z (B, K)
-            dist = self.actor(data.observations)
+            # pi(.|s), pi(.|s') and the frozen priors in one pass each over [s; s']
+            batch = data.actions.shape[0]
+            both_obs = concat_obs(data.observations, data.next_observations)
+            dist, next_dist = self.actor(both_obs).split(batch)
+            next_dist = next_dist.detach()
             with th.no_grad():
-                prior = self.policy.prior(data.observations)
+                prior, next_prior = self.policy.prior(both_obs).split(batch)
+            # KL_d (B,) and KL_z (B, K), summed over argument dims
             kl_skill, kl_arg = dist.kl(prior)
             expected_kl_arg = skill_expectation(dist.probs.detach(), kl_arg.detach())
 
@@ -350,8 +375,7 @@ class PriorSAC(OffPolicyAlgorithm):
 
             # critic target y = r + discount (1 - done) V'(s'), V' with the target critics
             with th.no_grad():
-                next_dist = self.actor(data.next_observations)
-                next_kl_skill, next_kl_arg = next_dist.kl(self.policy.prior(data.next_observations))
+                next_kl_skill, next_kl_arg = next_dist.kl(next_prior)
                 next_q = self._min_q(self.critic_target, data.next_observations, next_dist, single_skill)
                 next_values = soft_skill_value(next_dist.logits, next_q, next_kl_arg, next_kl_skill, self.alpha_d, alpha_z)
                 targets = critic_target(data.rewards, data.dones, discounts, next_values)
@@ -398,15 +422,61 @@ class PriorSAC(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfPriorSAC:
-        """Train for ``total_timesteps`` ENVIRONMENT steps (sum of the skills' lengths); see ``OffPolicyAlgorithm``."""
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
+        """
+        Train for ``total_timesteps`` ENVIRONMENT steps (the sum of the skills' lengths).
+
+        As ``OffPolicyAlgorithm.learn``: collect ``train_freq`` decisions, then do ``gradient_steps`` updates. With
+        ``overlap_updates`` those updates run in a worker thread while the next skills execute in the env (the env
+        always steps in the calling thread), so they see the buffer without the decision being executed.
+        """
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None, "You must set the environment before calling learn()"
+        assert isinstance(self.train_freq, TrainFreq)
+        overlap = self.overlap_updates and self._vec_normalize_env is None  # VecNormalize stats change while stepping
+        self._pending_gradient_steps = 0
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="prior_sac_update") as executor:
+            self._update_executor = executor if overlap else None
+            try:
+                while self.num_timesteps < total_timesteps:
+                    rollout = self.collect_rollouts(
+                        self.env,
+                        train_freq=self.train_freq,
+                        callback=callback,
+                        learning_starts=self.learning_starts,
+                        replay_buffer=self.replay_buffer,  # type: ignore[arg-type]
+                        log_interval=log_interval,
+                    )
+                    if not rollout.continue_training:
+                        break
+                    if self.num_timesteps > 0 and self.num_timesteps > self.learning_starts:
+                        steps = self.gradient_steps if self.gradient_steps >= 0 else rollout.episode_timesteps
+                        self._pending_gradient_steps += steps
+                        if not overlap:
+                            self._run_pending_updates()
+                # updates still due when the budget is spent
+                self._run_pending_updates()
+            finally:
+                self._update_executor = None
+        callback.on_training_end()
+        return self
+
+    def _run_pending_updates(self) -> None:
+        if self._pending_gradient_steps > 0:
+            steps, self._pending_gradient_steps = self._pending_gradient_steps, 0
+            self.train(gradient_steps=steps, batch_size=self.batch_size)
+
+    def _step_env(self, env: VecEnv, actions: np.ndarray) -> Any:
+        """``env.step(actions)``, running the due gradient updates in the worker thread meanwhile (if overlapping)."""
+        if self._update_executor is None or self._pending_gradient_steps == 0:
+            return env.step(actions)
+        update = self._update_executor.submit(self._run_pending_updates)
+        try:
+            return env.step(actions)
+        finally:
+            update.result()  # re-raises an exception of the update
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
         # as SB3's, with a progress bar that counts environment steps
@@ -459,7 +529,7 @@ class PriorSAC(OffPolicyAlgorithm):
         callback.on_rollout_start()
         while should_collect_more_steps(train_freq, n_decisions, n_episodes):
             actions, buffer_actions = self._sample_action(learning_starts, action_noise, env.num_envs)
-            new_obs, rewards, dones, infos = env.step(actions)
+            new_obs, rewards, dones, infos = self._step_env(env, actions)
 
             skill_steps = [int(info.get(SKILL_STEPS_KEY, 1)) for info in infos]
             self._skill_len_buffer.extend(skill_steps)
@@ -501,9 +571,9 @@ class PriorSAC(OffPolicyAlgorithm):
 
     def save(
         self,
-        path: str | os.PathLike | Any,
-        exclude: list[str] | None = None,
-        include: list[str] | None = None,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
     ) -> None:
         """Save the model (without the skill library, which stays its own artifact; its path is stored)."""
         if self.library_path is None:
@@ -515,7 +585,7 @@ class PriorSAC(OffPolicyAlgorithm):
         super().save(path, exclude=exclude, include=include)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "library"]
+        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "library", "_update_executor"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]

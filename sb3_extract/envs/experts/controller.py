@@ -148,6 +148,7 @@ class CartesianController:
         gripper: float,
         speed: float = 0.3,
         angular_speed: float = 1.2,
+        posture_gain: float | None = None,
     ) -> np.ndarray:
         """
         One kitchen action towards a target pose.
@@ -158,6 +159,7 @@ class CartesianController:
         :param gripper: finger opening in [0, 1] (1 = open)
         :param speed: largest end-effector speed (m/s)
         :param angular_speed: largest angular speed (rad/s)
+        :param posture_gain: override of ``k_n`` for this step
         :return: action in [-1, 1]^9
         """
         q = self.data.qpos[:9].copy()
@@ -172,6 +174,7 @@ class CartesianController:
         mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
         jac = np.vstack([self._jacp[:, :N_ARM], self._jacr[:, :N_ARM]])
         err = np.concatenate([err_p, err_r])
+        k_n = self.posture_gain if posture_gain is None else float(posture_gain)
         active = np.ones(N_ARM, dtype=bool)
         for _ in range(3):
             # a joint at its limit and pushed further is taken out, so the others make up for it
@@ -180,7 +183,7 @@ class CartesianController:
             jac_pinv = jac_a.T @ np.linalg.solve(jjt, np.eye(6))
             dq = jac_pinv @ err
             null = np.diag(active.astype(float)) - jac_pinv @ jac_a
-            dq += null @ (self.posture_gain * (self.rest_qpos - q[:N_ARM]))
+            dq += null @ (k_n * (self.rest_qpos - q[:N_ARM]))
             q_next = q[:N_ARM] + dq
             blocked = ((q_next < self.joint_low + 0.02) & (dq < 0)) | ((q_next > self.joint_high - 0.02) & (dq > 0))
             if not np.any(blocked & active):

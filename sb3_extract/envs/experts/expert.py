@@ -158,7 +158,20 @@ class KitchenExpert:
                 continue
             break
         self._phase_steps += 1
-        action = self.controller.action(self.env.state_observation, pos, rot, wp.gripper, speed=wp.speed)
+        speed = wp.speed
+        if wp.ramp > 0:
+            # trapezoid-like profile: ramp up over `ramp` steps, slow down within ~ramp/2 steps of the target
+            distance = float(np.linalg.norm(pos - self.controller.position))
+            speed = min(speed * self._phase_steps / wp.ramp, max(distance / (0.5 * wp.ramp * self.controller.dt), 0.05))
+        action = self.controller.action(
+            self.env.state_observation,
+            pos,
+            rot,
+            wp.gripper,
+            speed=speed,
+            angular_speed=wp.angular_speed,
+            posture_gain=wp.posture,
+        )
         if self.action_noise > 0:
             action = np.clip(action + self.rng.normal(0.0, self.action_noise, action.shape), -1.0, 1.0)
         return action

@@ -20,6 +20,9 @@ import numpy as np
 from sb3_extract.envs.experts.controller import gripper_rotation, rot_z
 
 GRASP_DEPTH = 0.025
+KNOB_DEPTH = 0.036
+KNOB_LEAD = float(__import__("os").environ.get("KL", 0.35))
+KETTLE_POSTURE_GAIN = 0.2
 #: pre-grasp stand-off along the approach axis (m)
 STANDOFF = 0.12
 
@@ -39,6 +42,9 @@ class Waypoint:
     :param max_steps: the phase ends after this many steps in any case
     :param min_steps: the phase lasts at least this many steps (gripper closing)
     :param until: optional ``data -> bool``; when given, the phase ends when it is true (not on reaching the pose)
+    :param angular_speed: largest angular speed (rad/s)
+    :param posture: null-space posture gain for this phase (``None``: the controller's)
+    :param ramp: accelerate over this many steps and slow down near the target (a carried kettle swings on its handle)
     """
 
     name: str
@@ -49,6 +55,9 @@ class Waypoint:
     max_steps: int = 40
     min_steps: int = 0
     until: Optional[Callable[[Any], bool]] = None
+    angular_speed: float = 1.5
+    ramp: int = 0
+    posture: Optional[float] = None
 
 
 @dataclass
@@ -88,17 +97,25 @@ def _joint_anchor(model: Any, data: Any, joint: str) -> np.ndarray:
 
 
 def _approach(
-    model: Any, data: Any, handle: np.ndarray, rot: np.ndarray, p: PlanParams, gripper: float, shift: np.ndarray | None = None
+    model: Any,
+    data: Any,
+    handle: np.ndarray,
+    rot: np.ndarray,
+    p: PlanParams,
+    gripper: float,
+    shift: np.ndarray | None = None,
+    depth: float = GRASP_DEPTH,
 ) -> list[Waypoint]:
     # stand off on the approach axis, then slide in so that the handle sits between the pads
     axis = rot[:, 2]
     shift = np.zeros(3) if shift is None else shift
-    grasp = handle - GRASP_DEPTH * axis + p.offset + shift
+    grasp = handle - depth * axis + p.offset + shift
     pre = handle - p.standoff * axis + p.offset + shift
     s = p.speed_scale
     return [
-        Waypoint("pre", _fixed(pre, rot), gripper=gripper, speed=0.6 * s, tol=0.015, max_steps=45),
-        Waypoint("approach", _fixed(grasp, rot), gripper=gripper, speed=0.25 * s, tol=0.006, max_steps=30),
+        # the stand-off point is only a via point: loose tolerance
+        Waypoint("pre", _fixed(pre, rot), gripper=gripper, speed=0.8 * s, tol=0.03, max_steps=45, angular_speed=2.5 * s),
+        Waypoint("approach", _fixed(grasp, rot), gripper=gripper, speed=0.3 * s, tol=0.007, max_steps=25),
     ]
 
 
@@ -145,9 +162,11 @@ def _door_plan(
     # the fingers straddle the bar 1 cm off-centre, away from the door, so the inner pad clears the door face
     shift0 = rot_z(angle0) @ (0.01 * np.asarray(outward, dtype=np.float64))
     plan = _approach(model, data, handle0, rot0, p, gripper=1.0, shift=shift0)
-    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=6, min_steps=6))
+    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5))
     anchor = _joint_anchor(model, data, joint)
-    target = goal * p.goal_scale if direction > 0 else goal * p.goal_scale
+    # overshoot the goal a little, but stay inside the joint's range
+    low, high = model.jnt_range[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)]
+    target = float(np.clip(goal * p.goal_scale, low + 0.07, high - 0.07))
 
     def pull(d: Any) -> tuple[np.ndarray, np.ndarray]:
         angle = float(d.qpos[qadr])
@@ -191,11 +210,10 @@ def plan_microwave(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[W
 
 def plan_hinge_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
     """Grasp the right door handle of the hinge cabinet and swing it open (angle to 1.45)."""
-    # approach from the left, pointing at the hinge (+x)
+    # the hand keeps pointing at the cabinet while the door turns about the grasped bar (turning with it runs into
+    # joint 1's speed limit)
     return _door_plan(
-        model, data, p, "hinge_site2", "right_hinge_cabinet", 21, 1.0, 1.4, ee_site, yaw0=0.0, outward=np.zeros(3),
-        yaw_gain=float(__import__("os").environ.get("YG", 1.0)), lead=float(__import__("os").environ.get("LEAD", 0.3)),
-        pull_speed=float(__import__("os").environ.get("PS", 0.3)), pitch=float(__import__("os").environ.get("PITCH", 0.0)),
+        model, data, p, "hinge_site2", "right_hinge_cabinet", 21, 1.0, 1.4, ee_site, yaw0=0.0, outward=np.zeros(3), yaw_gain=0.0
     )
 
 
@@ -204,7 +222,7 @@ def plan_slide_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> li
     rot = gripper_rotation()
     handle0 = _site(data, "slide_site")
     plan = _approach(model, data, handle0, rot, p, gripper=1.0)
-    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=6, min_steps=6))
+    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5))
     target = 0.3 * p.goal_scale
 
     def pull(d: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -224,14 +242,17 @@ def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_si
     """Grasp a burner knob's bar and turn it by rolling the wrist about the approach axis (knob angle to -0.9)."""
     rot0 = gripper_rotation()
     knob = _site(data, site)
-    plan = _approach(model, data, knob, rot0, p, gripper=1.0)
-    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=6, min_steps=6))
-    target = -0.95 * p.goal_scale
-    grasp_pos = knob - GRASP_DEPTH * rot0[:, 2] + p.offset
+    # the knob's base disc is 2 cm behind the site: hold the bar a little further out than other handles
+    depth = KNOB_DEPTH
+    plan = _approach(model, data, knob, rot0, p, gripper=1.0, depth=depth)
+    plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5))
+    # the wrist (joint 7) runs out of range about -0.85; the goal is -0.88 and counts from -0.58
+    target = max(-0.75 * p.goal_scale, -0.84)
+    grasp_pos = knob - depth * rot0[:, 2] + p.offset
 
     def turn(d: Any) -> tuple[np.ndarray, np.ndarray]:
         # the knob's joint axis is world -y, so a negative knob angle is a positive roll about +y
-        ahead = max(float(d.qpos[qadr]) - 0.35, target)
+        ahead = max(float(d.qpos[qadr]) - KNOB_LEAD, target)
         return grasp_pos, gripper_rotation(roll=-ahead)
 
     plan.append(
@@ -261,9 +282,9 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
     end = lever + np.array([-0.12 * p.goal_scale, -0.03, 0.0]) + p.offset
     s = p.speed_scale
     return [
-        Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.6 * s, tol=0.015, max_steps=45),
-        Waypoint("approach", _fixed(start, rot), gripper=0.0, speed=0.25 * s, tol=0.006, max_steps=30),
-        Waypoint("push", _fixed(end, rot), gripper=0.0, speed=0.25 * s, tol=0.01, max_steps=35, until=lambda d: d.qpos[17] <= -0.62),
+        Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.8 * s, tol=0.03, max_steps=45, angular_speed=2.5 * s),
+        Waypoint("approach", _fixed(start, rot), gripper=0.0, speed=0.3 * s, tol=0.007, max_steps=25),
+        Waypoint("push", _fixed(end, rot), gripper=0.0, speed=0.3 * s, tol=0.01, max_steps=35, until=lambda d: d.qpos[17] <= -0.62),
         _retreat(data, ee_site, rot, 0.12, 0.4 * s),
     ]
 
@@ -275,6 +296,8 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optiona
     """
     rot = gripper_rotation(roll=-np.pi / 2)
     handle = _site(data, "kettle_site")
+    # the open fingertips clear the handle bar by only 8 mm above and below: no vertical jitter here
+    p = PlanParams(p.offset * np.array([1.0, 1.0, 0.0]), p.speed_scale, p.goal_scale, p.standoff)
     plan = _approach(model, data, handle, rot, p, gripper=1.0)
     plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=7, min_steps=7))
     # where the kettle body goes (goal -0.23, 0.75) and the handle's offset from the body
@@ -282,16 +305,19 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optiona
     grasp = handle - GRASP_DEPTH * rot[:, 2] + p.offset
     grip_offset = grasp - body
     jitter = np.zeros(2) if rng is None else rng.uniform(-1.0, 1.0, 2) * np.array([0.02, 0.04])
-    goal_body = np.array([-0.23 + jitter[0], 0.70 + jitter[1], body[2]])
+    goal_body = np.array([-0.23 + jitter[0], 0.64 + jitter[1], body[2]])
     lift = np.array([0.0, 0.0, 0.07])
     s = p.speed_scale
     plan += [
-        Waypoint("lift", _fixed(grasp + lift, rot), gripper=0.0, speed=0.25 * s, tol=0.01, max_steps=20),
-        Waypoint("carry", _fixed(goal_body + grip_offset + lift, rot), gripper=0.0, speed=0.35 * s, tol=0.01, max_steps=45),
+        Waypoint("lift", _fixed(grasp + lift, rot), gripper=0.0, speed=0.3 * s, tol=0.015, max_steps=20),
+        Waypoint("carry", _fixed(goal_body + grip_offset + lift, rot), gripper=0.0, speed=0.4 * s, tol=0.015, max_steps=45, ramp=6),
         Waypoint("place", _fixed(goal_body + grip_offset + np.array([0.0, 0.0, 0.005]), rot), gripper=0.0, speed=0.15, tol=0.008, max_steps=20),
         Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5),
         _retreat(data, ee_site, rot, 0.12, 0.4 * s, lift=0.03),
     ]
+    # carrying with the wrist rolled drifts towards joint 2's limit: hold the posture more firmly
+    for wp in plan:
+        wp.posture = KETTLE_POSTURE_GAIN
     return plan
 
 

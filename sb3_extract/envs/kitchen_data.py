@@ -1,0 +1,398 @@
+"""Scripted Franka Kitchen demonstrations saved as a local Minari dataset (our stand-in for D4RL kitchen-mixed).
+
+Each episode does four subtasks in one of :data:`DATASET_ORDERS`: never the target order (microwave, kettle, bottom
+burner, light switch), but every consecutive pair of the target appears in some order, so the target can be solved by
+recombining skills, as with kitchen-mixed. Variety comes from start perturbations (arm joints +-0.1 rad, kettle
++-2 cm), randomised waypoints and speeds and Gaussian action noise.
+
+Per step the dataset holds ``observations`` (59-d), ``actions`` (9-d), ``rewards`` (+1 per subtask of the episode's
+order completed in order), ``terminations`` (all four done), ``truncations`` and ``infos`` with the same keys at
+reset and step:
+
+- ``sim_state``: float64 MuJoCo integration state (``mj_getState(..., mjSTATE_INTEGRATION)``), so frames can be
+  rendered later exactly (:func:`sb3_extract.envs.pixels.render_states`);
+- ``tasks_completed``: subtasks of the order done so far;
+- ``subtask``: index in :data:`~sb3_extract.envs.kitchen.ALL_SUBTASKS` of the subtask the expert works on next
+  (-1 once finished);
+- ``is_success``: all four done.
+
+Generation runs one process per worker, one seed per episode (``SeedSequence([seed, episode])``): the dataset is the
+same for a given seed whatever the number of workers. It is written under a temporary name and renamed.
+
+Command line: ``python -m sb3_extract.envs.kitchen_data --episodes 20 --out /tmp/kitchen``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import shutil
+import time
+from pathlib import Path
+from typing import Any, Optional, Sequence, Union
+
+import numpy as np
+
+from sb3_extract.envs.kitchen import (
+    ALL_SUBTASKS,
+    KITCHEN_TARGET_ENV_ID,
+    TARGET_TASKS,
+    KitchenTaskEnv,
+    register_envs,
+    validate_tasks,
+)
+
+#: the Minari id our generated datasets carry
+DEFAULT_DATASET_ID = "sb3_extract/kitchen-scripted-v0"
+#: the Minari kitchen spec's episode length
+MAX_EPISODE_STEPS = 450
+DEFAULT_EPISODES = 600
+
+#: four-subtask orders of the dataset (kitchen-mixed-like); see :func:`check_orders`
+DATASET_ORDERS: tuple[tuple[str, ...], ...] = (
+    ("microwave", "kettle", "top burner", "light switch"),
+    ("microwave", "kettle", "light switch", "slide cabinet"),
+    ("microwave", "kettle", "slide cabinet", "hinge cabinet"),
+    ("kettle", "bottom burner", "top burner", "light switch"),
+    ("kettle", "bottom burner", "slide cabinet", "hinge cabinet"),
+    ("microwave", "bottom burner", "light switch", "slide cabinet"),
+    ("kettle", "top burner", "bottom burner", "light switch"),
+    ("bottom burner", "light switch", "slide cabinet", "hinge cabinet"),
+)
+
+PathLike = Union[str, os.PathLike]
+
+
+def check_orders(orders: Sequence[Sequence[str]], target: Sequence[str] = TARGET_TASKS) -> None:
+    """
+    Check that a set of orders suits an offline-to-target experiment.
+
+    :param orders: subtask orders
+    :param target: the target order
+    :raises ValueError: if an order is invalid, equals the target, or a consecutive pair of the target never
+        appears consecutively in any order
+    """
+    if len(orders) == 0:
+        raise ValueError("No subtask orders given")
+    for order in orders:
+        validate_tasks(order)
+        if tuple(order) == tuple(target):
+            raise ValueError(f"The dataset must not contain the target order {list(target)}")
+    pairs = {(o[i], o[i + 1]) for o in orders for i in range(len(o) - 1)}
+    missing = [(a, b) for a, b in zip(target, target[1:]) if (a, b) not in pairs]
+    if missing:
+        raise ValueError(f"Consecutive target pairs {missing} appear in no dataset order: the target cannot be recombined")
+
+
+check_orders(DATASET_ORDERS)
+
+
+def default_dataset_path() -> Path:
+    """
+    Where the default kitchen dataset lives: ``$SB3_EXTRACT_DATA/kitchen-scripted-v0`` if that variable is set, else
+    ``~/.cache/sb3_extract/kitchen-scripted-v0``.
+    """
+    root = os.environ.get("SB3_EXTRACT_DATA")
+    base = Path(root).expanduser() if root else Path.home() / ".cache" / "sb3_extract"
+    return base / "kitchen-scripted-v0"
+
+
+# ---------------------------------------------------------------------------------------------------- one episode
+_WORKER_ENVS: dict[int, KitchenTaskEnv] = {}
+
+
+def _episode_env(max_steps: int) -> KitchenTaskEnv:
+    # one env per process, re-targeted for each episode (building it costs about half a second)
+    env = _WORKER_ENVS.get(max_steps)
+    if env is None:
+        env = KitchenTaskEnv(tasks=DATASET_ORDERS[0], max_episode_steps=max_steps)
+        _WORKER_ENVS[max_steps] = env
+    return env
+
+
+def _info(env: KitchenTaskEnv, subtask: Optional[str], completed: int, n_tasks: int) -> dict[str, Any]:
+    return {
+        "sim_state": env.get_sim_state(),
+        "tasks_completed": int(completed),
+        "subtask": -1 if subtask is None else ALL_SUBTASKS.index(subtask),
+        "is_success": completed == n_tasks,
+    }
+
+
+def generate_episode(
+    episode: int,
+    seed: int,
+    order: Sequence[str],
+    max_steps: int = MAX_EPISODE_STEPS,
+    action_noise: float = 0.03,
+    variation: float = 1.0,
+) -> dict[str, Any]:
+    """
+    Roll out the scripted expert for one episode.
+
+    :param episode: episode index (with ``seed``, it seeds everything random in the episode)
+    :param seed: dataset seed
+    :param order: the four subtasks, in order
+    :param max_steps: step limit
+    :param action_noise: Gaussian action noise of the expert
+    :param variation: plan randomisation scale
+    :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
+        ``truncations``, ``infos``) plus ``seed`` and ``order``
+    """
+    from sb3_extract.envs.experts import KitchenExpert, perturb_start
+
+    seq = np.random.SeedSequence([int(seed), int(episode)])
+    env_seed = int(seq.generate_state(1)[0] % (2**31 - 1))
+    rng = np.random.default_rng(seq)
+    env = _episode_env(max_steps)
+    env.set_tasks(order)
+    env.reset(seed=env_seed)
+    obs = perturb_start(env, rng)
+    expert = KitchenExpert(env, order, rng=rng, variation=variation, action_noise=action_noise)
+    observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
+    infos = [_info(env, expert.current_task, 0, len(order))]
+    for t in range(max_steps):
+        action = expert.act()
+        obs, reward, terminated, truncated, info = env.step(action)
+        # the expert gave up (all retries spent) with subtasks left: end the episode as truncated
+        truncated = bool(truncated or (expert.finished and not terminated) or t == max_steps - 1)
+        observations.append(obs)
+        actions.append(action)
+        rewards.append(reward)
+        terminations.append(bool(terminated))
+        truncations.append(truncated and not terminated)
+        infos.append(_info(env, expert.current_task, info["tasks_completed"], len(order)))
+        if terminated or truncated:
+            break
+    return {
+        "observations": np.asarray(observations, dtype=np.float64),
+        "actions": np.asarray(actions, dtype=np.float64),
+        "rewards": np.asarray(rewards, dtype=np.float64),
+        "terminations": np.asarray(terminations, dtype=bool),
+        "truncations": np.asarray(truncations, dtype=bool),
+        "infos": {key: np.asarray([i[key] for i in infos]) for key in infos[0]},
+        "seed": env_seed,
+        "order": tuple(order),
+    }
+
+
+def _episode_job(args: tuple) -> dict[str, Any]:
+    return generate_episode(*args)
+
+
+# ---------------------------------------------------------------------------------------------------- dataset
+def _resolve_target(out: PathLike) -> tuple[Path, str]:
+    # a Minari id ("namespace/name-vN") unless such a path exists; anything else is a folder
+    text = os.fspath(out)
+    if _looks_like_id(text) and not Path(text).exists():
+        from minari.storage.datasets_root_dir import get_dataset_path
+
+        return Path(get_dataset_path()) / text, text
+    return Path(text).expanduser().resolve(), DEFAULT_DATASET_ID
+
+
+def _looks_like_id(text: str) -> bool:
+    # "namespace/name-v0": relative, two or fewer parts, ends with a version
+    parts = text.split("/")
+    return not text.startswith(("/", "~", ".")) and len(parts) <= 3 and "-v" in parts[-1] and parts[-1].rsplit("-v", 1)[1].isdigit()
+
+
+def generate_kitchen_dataset(
+    out: PathLike,
+    episodes: int = DEFAULT_EPISODES,
+    seed: int = 0,
+    workers: int = 2,
+    orders: Sequence[Sequence[str]] = DATASET_ORDERS,
+    max_steps: int = MAX_EPISODE_STEPS,
+    action_noise: float = 0.03,
+    variation: float = 1.0,
+    overwrite: bool = False,
+    verbose: bool = False,
+) -> Path:
+    """
+    Generate the scripted kitchen dataset.
+
+    :param out: a directory to create (the dataset's folder, holding ``data/``) or a Minari dataset id
+        (``namespace/name-vN``, stored under ``$MINARI_DATASETS_PATH``)
+    :param episodes: number of episodes (kitchen-mixed has 621)
+    :param seed: base seed; episode ``i`` uses ``SeedSequence([seed, i])`` and order ``orders[i % len(orders)]``
+    :param workers: processes (1: in this process)
+    :param orders: four-subtask orders (checked with :func:`check_orders`)
+    :param max_steps: step limit per episode
+    :param action_noise: Gaussian action noise
+    :param variation: plan randomisation scale
+    :param overwrite: replace an existing dataset at ``out``
+    :param verbose: print progress
+    :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
+    :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
+    """
+    import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+
+    if episodes <= 0:
+        raise ValueError(f"episodes must be positive, got {episodes}")
+    if workers <= 0:
+        raise ValueError(f"workers must be positive, got {workers}")
+    check_orders(orders)
+    register_envs()
+    final, dataset_id = _resolve_target(out)
+    if final.exists() and not overwrite:
+        raise FileExistsError(f"{final} already exists: pass overwrite=True (--overwrite) or choose another path")
+    jobs = [(i, seed, tuple(orders[i % len(orders)]), max_steps, action_noise, variation) for i in range(episodes)]
+    start = time.time()
+    if workers == 1:
+        results = [_episode_job(job) for job in jobs]
+    else:
+        with mp.get_context("spawn").Pool(min(workers, episodes)) as pool:
+            results = []
+            for res in pool.imap(_episode_job, jobs, chunksize=1):
+                results.append(res)
+                if verbose and len(results) % 10 == 0:
+                    print(f"{len(results)}/{episodes} episodes, {time.time() - start:.0f} s", flush=True)
+    elapsed = time.time() - start
+    buffers = [
+        EpisodeBuffer(
+            id=i,
+            seed=r["seed"],
+            observations=r["observations"],
+            actions=r["actions"],
+            rewards=r["rewards"],
+            terminations=r["terminations"],
+            truncations=r["truncations"],
+            infos=r["infos"],
+        )
+        for i, r in enumerate(results)
+    ]
+    steps = int(sum(len(r["actions"]) for r in results))
+    successes = int(sum(bool(r["infos"]["is_success"][-1]) for r in results))
+    # write under a temporary Minari root beside the target, then move the finished folder into place
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp_root = final.parent / f".{final.name}.tmp-{os.getpid()}"
+    if tmp_root.exists():
+        shutil.rmtree(tmp_root)
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(tmp_root)
+    try:
+        minari.create_dataset_from_buffers(
+            dataset_id=dataset_id,
+            buffer=buffers,
+            env=KITCHEN_TARGET_ENV_ID,
+            eval_env=KITCHEN_TARGET_ENV_ID,
+            algorithm_name="sb3_extract scripted kitchen expert",
+            author="sb3-extract",
+            code_permalink="sb3_extract/envs/kitchen_data.py",
+            description=(
+                f"Scripted Franka Kitchen demonstrations: {episodes} episodes of 4 subtasks in {len(orders)} orders "
+                f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}."
+            ),
+            requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
+        )
+        built = tmp_root / dataset_id
+        # a record of what was generated, beside Minari's own metadata
+        (built / "generation.json").write_text(
+            json.dumps(
+                {
+                    "episodes": episodes,
+                    "steps": steps,
+                    "successes": successes,
+                    "seed": seed,
+                    "workers": workers,
+                    "orders": [list(o) for o in orders],
+                    "max_steps": max_steps,
+                    "action_noise": action_noise,
+                    "variation": variation,
+                    "seconds": elapsed,
+                    "steps_per_second": steps / max(elapsed, 1e-9),
+                },
+                indent=2,
+            )
+        )
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(built, final)
+    finally:
+        if previous is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = previous
+        shutil.rmtree(tmp_root, ignore_errors=True)
+    if verbose:
+        print(f"{episodes} episodes, {steps} steps, {successes} complete, {steps / elapsed:.0f} steps/s -> {final}")
+    return final
+
+
+def load_kitchen_dataset(path_or_id: Optional[PathLike] = None) -> Any:
+    """
+    Open a kitchen Minari dataset: a folder written by :func:`generate_kitchen_dataset` (or any local Minari dataset
+    folder, the one holding ``data/``), or a Minari id such as ``D4RL/kitchen/mixed-v2`` from
+    ``$MINARI_DATASETS_PATH``.
+
+    :param path_or_id: folder or id (default: :func:`default_dataset_path`)
+    :return: ``minari.MinariDataset``
+    :raises FileNotFoundError: if nothing is there
+    :raises ValueError: if the folder is not a Minari dataset or its environment is not a kitchen
+    """
+    import minari
+
+    target = default_dataset_path() if path_or_id is None else path_or_id
+    text = os.fspath(target)
+    path = Path(text).expanduser()
+    if path.exists():
+        data_dir = path / "data" if (path / "data").is_dir() else path
+        if not (data_dir / "metadata.json").is_file():
+            raise ValueError(
+                f"{path} is not a Minari dataset (no data/metadata.json); generate one with "
+                "`python -m sb3_extract.envs.kitchen_data --out DIR`"
+            )
+        dataset = minari.MinariDataset(data_dir)
+    elif _looks_like_id(text):
+        dataset = minari.load_dataset(text)
+    else:
+        raise FileNotFoundError(
+            f"No kitchen dataset at {path}; generate it with `python -m sb3_extract.envs.kitchen_data --out {path}`"
+        )
+    check_kitchen_dataset(dataset, str(target))
+    return dataset
+
+
+def check_kitchen_dataset(dataset: Any, where: str = "dataset") -> None:
+    """
+    :raises ValueError: if the dataset was not made with a Franka Kitchen environment or its spaces do not match
+    """
+    spec = dataset.spec.env_spec
+    env_id = "" if spec is None else str(spec.id)
+    if "kitchen" not in env_id.lower():
+        raise ValueError(f"{where} was recorded on {env_id or 'an unknown environment'!r}, not a Franka Kitchen env")
+    obs_shape = getattr(dataset.observation_space, "shape", None)
+    if obs_shape is not None and obs_shape != (59,):
+        raise ValueError(f"{where} has observations of shape {obs_shape}, expected the kitchen's (59,)")
+    if getattr(dataset.action_space, "shape", None) != (9,):
+        raise ValueError(f"{where} has actions of shape {dataset.action_space.shape}, expected the kitchen's (9,)")
+
+
+def main(argv: Optional[Sequence[str]] = None) -> None:
+    parser = argparse.ArgumentParser(description="Generate the scripted Franka Kitchen Minari dataset")
+    parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES)
+    parser.add_argument("--out", type=str, default=str(default_dataset_path()), help="folder or Minari dataset id")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--max-steps", type=int, default=MAX_EPISODE_STEPS)
+    parser.add_argument("--action-noise", type=float, default=0.03)
+    parser.add_argument("--overwrite", action="store_true")
+    args = parser.parse_args(argv)
+    generate_kitchen_dataset(
+        args.out,
+        episodes=args.episodes,
+        seed=args.seed,
+        workers=args.workers,
+        max_steps=args.max_steps,
+        action_noise=args.action_noise,
+        overwrite=args.overwrite,
+        verbose=True,
+    )
+
+
+if __name__ == "__main__":
+    main()

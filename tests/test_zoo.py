@@ -1,0 +1,143 @@
+"""The rl-zoo3 launcher: prior_sac trains and enjoys through rl-zoo3's own train/enjoy; bad configs fail early."""
+
+import inspect
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import sb3_extract  # noqa: F401  (registers the kitchen env)
+from sb3_extract import zoo
+from sb3_extract.testing import PointGoalEnv, make_tiny_library
+
+pytest.importorskip("rl_zoo3")
+
+ENV_ID = "sb3_extract/KitchenMKBL-v0"
+ENV_NAME = "sb3_extract-KitchenMKBL-v0"  # rl-zoo3's folder name for the id
+WRAPPER = "sb3_extract.envs.wrapper.SkillEnvWrapper"
+CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
+
+
+@pytest.fixture(scope="module")
+def kitchen_library(tmp_path_factory) -> Path:
+    env = gym.make(ENV_ID)
+    # no progress head: every skill runs its full 10 steps, so a 280-step episode is exactly 28 decisions
+    library = make_tiny_library(env.observation_space, env.action_space, n_skills=3, max_len=10, use_progress=False)
+    env.close()
+    return library.save(tmp_path_factory.mktemp("lib") / "library")
+
+
+def write_config(path: Path, library: str | Path, **overrides) -> Path:
+    """The shipped kitchen entry with another library path and small sizes."""
+    table = yaml.safe_load((CONFIGS / "prior_sac.yml").read_text())
+    entry = table[ENV_ID]
+    entry["env_wrapper"][0][WRAPPER]["library"] = str(library)
+    entry.update(learning_starts=10, batch_size=16, buffer_size=1000, policy_kwargs="dict(net_arch=[32, 32])")
+    entry.update(overrides)
+    path.write_text(yaml.safe_dump(table))
+    return path
+
+
+def test_train_and_enjoy(kitchen_library, tmp_path, capsys):
+    conf = write_config(tmp_path / "prior_sac.yml", kitchen_library)
+    logs = tmp_path / "logs"
+    common = ["--env", ENV_ID, "-f", str(logs), "--num-threads", "1"]
+    rc = zoo.main(["train", *common, "-conf", str(conf), "-n", "300", "--eval-freq", "150", "--eval-episodes", "1",
+                   "--seed", "0"])
+    assert rc == 0
+    run = logs / "prior_sac" / f"{ENV_NAME}_1"
+    assert (run / f"{ENV_NAME}.zip").is_file()
+    saved = yaml.load((run / ENV_NAME / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
+    assert dict(saved)["env_wrapper"][0][WRAPPER]["library"] == str(kitchen_library)
+    # Monitor sits inside SkillEnvWrapper: its episode lengths are environment steps (280), not decisions (28)
+    monitor = np.genfromtxt(run / "0.monitor.csv", delimiter=",", skip_header=2, ndmin=2)
+    assert monitor[0, 1] == 280
+    # --eval-freq counts environment steps for prior_sac: evaluations near 150 and 300, not every 150 decisions
+    with np.load(run / "evaluations.npz") as data:
+        steps = data["timesteps"]
+    assert len(steps) == 2 and 150 <= steps[0] < 160 and steps[1] >= 300
+    capsys.readouterr()
+
+    # enjoy rebuilds the SkillEnvWrapper env from the saved config.yml and runs the loaded PriorSAC
+    rc = zoo.main(["enjoy", *common, "--no-render", "-n", "60"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "2 Episodes" in out and "Mean episode length: 28.00" in out
+
+
+def test_missing_library_fails_before_training(tmp_path, capsys):
+    missing = tmp_path / "nowhere" / "library"
+    conf = write_config(tmp_path / "prior_sac.yml", missing)
+    rc = zoo.main(["train", "--env", ENV_ID, "-conf", str(conf), "-n", "100", "-f", str(tmp_path / "logs")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert f"skill library {missing} does not exist" in err and "sb3-extract demo" in err and str(conf) in err
+    assert not (tmp_path / "logs").exists()  # nothing was started
+
+
+def test_library_for_another_env(tmp_path, capsys):
+    point = PointGoalEnv()
+    library = make_tiny_library(point.observation_space, point.action_space).save(tmp_path / "point_library")
+    conf = write_config(tmp_path / "prior_sac.yml", library)
+    rc = zoo.main(["train", "--env", ENV_ID, "-conf", str(conf), "-n", "100", "-f", str(tmp_path / "logs")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "does not fit sb3_extract/KitchenMKBL-v0" in err and "2-d Box actions" in err
+    assert not (tmp_path / "logs").exists()
+
+
+def test_gamma_mismatch(kitchen_library, tmp_path, capsys):
+    conf = write_config(tmp_path / "prior_sac.yml", kitchen_library, gamma=0.95)
+    rc = zoo.main(["train", "--env", ENV_ID, "-conf", str(conf), "-n", "100", "-f", str(tmp_path / "logs")])
+    assert rc == 2
+    assert "gamma=0.99 but prior_sac has gamma=0.95" in capsys.readouterr().err
+
+
+def test_enjoy_checks_the_saved_config(kitchen_library, tmp_path, capsys):
+    # a run whose library has since been removed: enjoy names the saved config instead of failing in a worker
+    stats = tmp_path / "logs" / "prior_sac" / f"{ENV_NAME}_1" / ENV_NAME
+    stats.mkdir(parents=True)
+    (stats.parent / f"{ENV_NAME}.zip").write_bytes(b"")
+    entry = {"env_wrapper": [{WRAPPER: {"library": str(tmp_path / "gone")}}], "policy": "SkillPolicy"}
+    (stats / "config.yml").write_text(yaml.dump(entry))
+    rc = zoo.main(["enjoy", "--env", ENV_ID, "-f", str(tmp_path / "logs"), "--no-render"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "saved config" in err and "does not exist" in err
+
+
+def test_register_and_sampler():
+    optuna = pytest.importorskip("optuna")
+    from rl_zoo3 import hyperparams_opt, utils
+
+    from sb3_extract.algos import PriorSAC
+
+    zoo.register()
+    assert utils.ALGOS["prior_sac"] is PriorSAC
+    assert hyperparams_opt.HYPERPARAMS_SAMPLER["prior_sac"] is zoo.sample_prior_sac_params
+    params = {"learning_rate": 1e-4, "batch_size_pow": 6, "tau": 0.01, "train_freq": 3, "alpha_d": 0.2, "alpha_z": 0.05,
+              "net_arch": "medium"}
+    sampled = zoo.sample_prior_sac_params(optuna.trial.FixedTrial(params), 0, 1, {})
+    assert sampled["batch_size"] == 64 and sampled["gradient_steps"] == 3
+    assert sampled["policy_kwargs"]["net_arch"] == [256, 256]
+    assert "gamma" not in sampled  # fixed by the wrapper entry
+    assert set(sampled) <= set(inspect.signature(PriorSAC.__init__).parameters)
+    assert hyperparams_opt.HYPERPARAMS_CONVERTER["prior_sac"](params) == sampled
+
+
+@pytest.mark.parametrize("algo", ["prior_sac", "sac"])
+def test_shipped_configs(algo):
+    from rl_zoo3.utils import ALGOS
+
+    zoo.register()
+    table = yaml.safe_load((CONFIGS / f"{algo}.yml").read_text())
+    assert ENV_ID in table
+    zoo_keys = {"n_timesteps", "env_wrapper", "n_envs", "normalize", "frame_stack", "env_kwargs", "callback"}
+    accepted = set(inspect.signature(ALGOS[algo].__init__).parameters) | zoo_keys
+    for env_id, entry in table.items():
+        assert set(entry) <= accepted, f"{algo}.yml[{env_id}] has unknown keys {set(entry) - accepted}"
+        if algo == "prior_sac":
+            kwargs = entry["env_wrapper"][-1][WRAPPER]
+            assert kwargs["library"] == "runs/demo/library" and kwargs["gamma"] == entry["gamma"]
