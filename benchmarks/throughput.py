@@ -6,6 +6,8 @@ On one machine, in one run, in environment steps per second:
 (b) ``prior_sac_sps``: ``PriorSAC.learn`` through ``SkillEnvWrapper`` (decoder + policy + one update per decision);
 (c) ``sac_sps``: SB3 ``SAC("MlpPolicy")`` on the flat env (one update per env step).
 
+Also reported: ``prior_sac_sequential_sps``, PriorSAC with ``overlap_updates=False`` (updates between skills).
+
 Targets: (b) >= 0.85 (a) and (b) >= 3 (c). (b) and (c) are timed after their warm-up (``learning_starts``), so the
 numbers are the steady state with updates. The three are measured in interleaved rounds and the medians reported
 (ratios: the median of the per-round ratios), so that a shared machine's changing load hits all of them alike.
@@ -111,16 +113,22 @@ def main() -> None:
     library = SkillLibrary.load(args.library) if args.library else paper_sized_library(inner, args.seed)
     prior_sac = PriorSAC("SkillPolicy", SkillEnvWrapper(inner, library, gamma=0.99), seed=args.seed, device=args.device)
     sac = SAC("MlpPolicy", make_env(env_id), seed=args.seed, device=args.device)  # both with default settings
+    # for comparison: the updates between the skills instead of overlapped with them
+    sequential = PriorSAC(
+        "SkillPolicy", SkillEnvWrapper(make_env(env_id), library), seed=args.seed, device=args.device, overlap_updates=False
+    )
     # warm-up (learning_starts) untimed, so that the timed part is the steady state with updates
-    prior_sac.learn(prior_sac.learning_starts + 10 * library.max_skill_len)
+    for model in (prior_sac, sequential):
+        model.learn(model.learning_starts + 10 * library.max_skill_len)
     sac.learn(sac.learning_starts + 50)
 
-    # the machine may be shared: interleave the three measurements in rounds and report medians
-    rounds: dict[str, list[float]] = {"raw": [], "prior_sac": [], "sac": []}
+    # the machine may be shared: interleave the measurements in rounds and report medians
+    rounds: dict[str, list[float]] = {"raw": [], "prior_sac": [], "sac": [], "prior_sac_sequential": []}
     for i in range(args.rounds):
         rounds["raw"].append(raw_env.sps(args.steps // args.rounds))
         rounds["prior_sac"].append(learner_sps(prior_sac, args.steps // args.rounds))
         rounds["sac"].append(learner_sps(sac, args.sac_steps // args.rounds))
+        rounds["prior_sac_sequential"].append(learner_sps(sequential, args.steps // args.rounds))
         print(f"round {i}: " + ", ".join(f"{key} {values[-1]:.1f}" for key, values in rounds.items()))
     raw, prior_sps, sac_sps = (statistics.median(rounds[key]) for key in ("raw", "prior_sac", "sac"))
     ratio_raw = statistics.median(p / r for p, r in zip(rounds["prior_sac"], rounds["raw"], strict=True))
@@ -137,6 +145,7 @@ def main() -> None:
         "sac_sps": round(sac_sps, 1),
         "prior_sac_over_raw": round(ratio_raw, 3),
         "prior_sac_over_sac": round(ratio_sac, 2),
+        "prior_sac_sequential_sps": round(statistics.median(rounds["prior_sac_sequential"]), 1),
         "rounds": {key: [round(v, 1) for v in values] for key, values in rounds.items()},
         "mean_skill_length": round(mean_tau, 2),
         "library": args.library or "random, paper-sized",

@@ -132,7 +132,7 @@ class LanguageEmbedder:
             instructions = [str(s) for s in data["instructions"]]
         if embeddings.ndim != 2 or len(embeddings) != len(instructions):
             raise ValueError(f"{path}: {len(instructions)} instructions but embeddings of shape {embeddings.shape}")
-        self._cache.update(zip(instructions, embeddings))
+        self._cache.update(zip(instructions, embeddings, strict=True))
         if len(instructions):
             self._dim = int(embeddings.shape[1])
 
@@ -205,7 +205,7 @@ class LanguageEmbedder:
                     missing, batch_size=self.batch_size, convert_to_numpy=True, show_progress_bar=False
                 )
             vectors = np.asarray(vectors, dtype=np.float32)
-            self._cache.update(zip(missing, vectors))
+            self._cache.update(zip(missing, vectors, strict=True))
             if self.cache_path is not None:
                 self._write_cache()
         if not items:

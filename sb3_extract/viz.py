@@ -36,6 +36,7 @@ __all__ = [
     "FrameSource",
     "LearningCurve",
     "dataset_frame_source",
+    "kitchen_state_renderer",
     "load_learning_curve",
     "plot_embedding_pca",
     "plot_filmstrips",
@@ -155,7 +156,7 @@ def plot_embedding_pca(
     colors = skill_colors(k)
     coords, mean, axes = _pca_2d(features, seed)
 
-    fig = Figure(figsize=(6.4, 5.2))
+    fig = Figure(figsize=(7.4, 5.2))
     ax = fig.add_subplot()
     order = rng.permutation(len(coords))  # shuffled draw order so no skill hides under the last one drawn
     ax.scatter(coords[order, 0], coords[order, 1], c=colors[sample_labels[order]], s=6, alpha=0.6, linewidths=0)
@@ -165,11 +166,12 @@ def plot_embedding_pca(
             raise ValueError(f"centres must be (K, {features.shape[1]}), got {centres.shape}")
         projected = (centres - mean) @ axes.T
         ax.scatter(projected[:, 0], projected[:, 1], c=colors[: len(centres)], marker="X", s=140,
-                   edgecolors="black", linewidths=1.2, label="K-means centres")
+                   edgecolors="black", linewidths=1.2)
+        ax.scatter([], [], c="white", marker="X", s=90, edgecolors="black", linewidths=1.2, label="K-means centres")
     present = np.unique(sample_labels)
     for skill in present:  # legend handles only
         ax.scatter([], [], color=colors[skill], s=30, label=f"skill {skill} ({int(np.sum(sample_labels == skill))} steps)")
-    ax.legend(fontsize=7, loc="best", markerscale=1.0, framealpha=0.8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # outside: hides no point
     ax.set_xlabel("PC 1")
     ax.set_ylabel("PC 2")
     what = "embedding differences $e_t = \\phi(s_t) - \\phi(s_1)$" if diff == "first" else "embeddings"
@@ -267,7 +269,8 @@ def plot_length_summary(stats: Mapping[str, Any], path: str | os.PathLike, title
         if counts[skill].any():
             ax_hist.bar(x, counts[skill], bottom=bottom, color=colors[skill], label=f"skill {skill}")
             bottom += counts[skill]
-    ax_hist.set_xticks(x, [f"{a}" if b - a == 1 else f"{a}-{b - 1}" for a, b in zip(edges[:-1], edges[1:], strict=True)], fontsize=8)
+    names = [f"{a}" if b - a == 1 else f"{a}-{b - 1}" for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    ax_hist.set_xticks(x, names, fontsize=8)
     ax_hist.set_xlabel("segment length (steps)")
     ax_hist.set_ylabel("segments")
     ax_hist.set_title(f"{int(counts.sum())} segments (from the extraction statistics)", fontsize=10)
@@ -288,14 +291,34 @@ def plot_length_summary(stats: Mapping[str, Any], path: str | os.PathLike, title
 # --------------------------------------------------------------------------------------------------------------
 
 
+def kitchen_state_renderer(size: int = 96) -> Callable[[np.ndarray], np.ndarray]:
+    """``states -> frames`` for recorded Franka Kitchen simulator states, with one kitchen model shared by all calls
+    (:func:`sb3_extract.envs.pixels.render_states`, the pixel observations' render settings).
+
+    :param size: frame height and width
+    """
+    model: list[Any] = []
+
+    def render(states: np.ndarray) -> np.ndarray:
+        from sb3_extract.envs.pixels import render_states
+
+        if not model:
+            from sb3_extract.envs.kitchen import KitchenTaskEnv
+
+            model.append(KitchenTaskEnv().model)  # built once: making the kitchen takes about a second
+        return render_states(states, width=size, height=size, model=model[0])
+
+    return render
+
+
 def dataset_frame_source(dataset: Any, render: Callable[[np.ndarray], np.ndarray] | None = None) -> FrameSource:
     """Frames of a :class:`~sb3_extract.offline.datasets.TrajectoryDataset`: its stored ``images``, or, where a
     trajectory has none, ``render(states)`` of its recorded simulator ``states``.
 
     :param dataset: the trajectories
-    :param render: ``(n, S) states -> (n, H, W, 3) uint8`` (default: the kitchen's
-        ``sb3_extract.envs.pixels.render_states``)
+    :param render: ``(n, S) states -> (n, H, W, 3) uint8`` (default: :func:`kitchen_state_renderer`)
     """
+    renderers: list[Callable[[np.ndarray], np.ndarray]] = [] if render is None else [render]
 
     def frames(index: int, steps: np.ndarray) -> np.ndarray:
         traj = dataset[index]
@@ -306,12 +329,9 @@ def dataset_frame_source(dataset: Any, render: Callable[[np.ndarray], np.ndarray
                 f"Trajectory {index} ({traj.name!r}) has neither images nor simulator states: no frames to show. "
                 "Load the dataset with its image key, or record states when generating it."
             )
-        renderer = render
-        if renderer is None:
-            from sb3_extract.envs.pixels import render_states
-
-            renderer = render_states
-        return np.asarray(renderer(np.asarray(traj.states)[np.asarray(steps)]))
+        if not renderers:
+            renderers.append(kitchen_state_renderer())
+        return np.asarray(renderers[0](np.asarray(traj.states)[np.asarray(steps)]))
 
     return frames
 

@@ -7,8 +7,9 @@ This module adds ``prior_sac`` to those three dicts, then hands the command line
 
 What it adds on top:
 
-* ``--algo`` defaults to ``prior_sac``, and ``-conf`` to ``zoo_configs/<algo>.yml`` of this repository when that
-  file has an entry for ``--env`` (rl-zoo3's own files know nothing of our envs);
+* ``--algo`` defaults to ``prior_sac``, and ``-conf`` to the first of ``zoo_configs/<algo>.yml`` and
+  ``zoo_configs/<algo>_*.yml`` of this repository with an entry for ``--env`` (rl-zoo3's own files know nothing of
+  our envs);
 * before anything is trained or loaded, the ``SkillEnvWrapper`` entries of ``env_wrapper`` are checked: the skill
   library must exist, load, and fit the env (action space, observation spec), and its ``gamma`` must equal the
   algorithm's under semi-MDP discounting. A bad entry ends the command with one ``error:`` line (exit status 2)
@@ -16,8 +17,8 @@ What it adds on top:
 
 rl-zoo3 builds each env as ``wrapper(Monitor(gym.make(env_id)))`` (``make_vec_env`` puts ``Monitor`` inside
 ``wrapper_class``), so ``Monitor`` sees the low-level steps and the logged episode lengths and returns are in
-environment steps. ``enjoy`` rebuilds the same wrapped env from the run's saved ``config.yml``; note that its
-``-n`` counts skill decisions, and that the kitchen env needs ``--no-render`` (it has no window).
+environment steps. ``enjoy`` rebuilds the same wrapped env from the run's saved ``config.yml`` (its ``-n`` counts
+skill decisions) and adds ``--no-render`` for envs without a ``human`` render mode, such as the kitchen.
 
 Examples::
 
@@ -54,6 +55,7 @@ __all__ = [
     "main",
     "read_zoo_hyperparams",
     "register",
+    "register_envs",
     "sample_prior_sac_params",
 ]
 
@@ -91,13 +93,13 @@ def sample_prior_sac_params(trial: Any, n_actions: int, n_envs: int, additional_
     return convert_prior_sac_params(dict(trial.params))
 
 
-def convert_prior_sac_params(params: dict[str, Any]) -> dict[str, Any]:
+def convert_prior_sac_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     """Sampled values -> PriorSAC keyword arguments (rl-zoo3's ``HYPERPARAMS_CONVERTER`` signature).
 
     ``batch_size = 2 ** batch_size_pow``; ``gradient_steps = train_freq`` (one update per decision collected);
     ``net_arch`` names the critics' hidden sizes (:data:`NET_ARCHS`).
     """
-    hyperparams = dict(params)
+    hyperparams = dict(sampled_params)
     if "batch_size_pow" in hyperparams:
         hyperparams["batch_size"] = 2 ** int(hyperparams.pop("batch_size_pow"))
     if "train_freq" in hyperparams:
@@ -110,15 +112,35 @@ def convert_prior_sac_params(params: dict[str, Any]) -> dict[str, Any]:
     return hyperparams
 
 
-def register() -> None:
-    """Add ``prior_sac`` to rl-zoo3's ``ALGOS``, ``HYPERPARAMS_SAMPLER`` and ``HYPERPARAMS_CONVERTER`` (idempotent)."""
+def register(for_enjoy: bool = False) -> None:
+    """Add ``prior_sac`` to rl-zoo3's ``ALGOS``, ``HYPERPARAMS_SAMPLER`` and ``HYPERPARAMS_CONVERTER`` (idempotent).
+
+    :param for_enjoy: register a ``PriorSAC`` whose ``load`` builds a one-transition replay buffer, as rl-zoo3's
+        ``enjoy`` does for its own off-policy algorithms (a replay buffer of image observations can take gigabytes)
+    """
     from rl_zoo3 import hyperparams_opt, utils
 
     from sb3_extract.algos import PriorSAC
 
-    utils.ALGOS[ALGO] = PriorSAC
+    utils.ALGOS[ALGO] = _prior_sac_for_enjoy() if for_enjoy else PriorSAC
     hyperparams_opt.HYPERPARAMS_SAMPLER[ALGO] = sample_prior_sac_params
     hyperparams_opt.HYPERPARAMS_CONVERTER[ALGO] = convert_prior_sac_params
+
+
+def _prior_sac_for_enjoy() -> type:
+    from sb3_extract.algos import PriorSAC
+
+    class PriorSACForEnjoy(PriorSAC):
+        """Loads a plain ``PriorSAC`` with a one-transition replay buffer (enjoy only predicts)."""
+
+        @classmethod
+        def load(cls, path: Any, env: Any = None, device: Any = "auto", custom_objects: Any = None,
+                 print_system_info: bool = False, force_reset: bool = True, **kwargs: Any) -> Any:
+            kwargs.setdefault("buffer_size", 1)
+            return PriorSAC.load(path, env=env, device=device, custom_objects=custom_objects,
+                                 print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+
+    return PriorSACForEnjoy
 
 
 class _EnvStepSchedule:
@@ -156,10 +178,13 @@ def _use_env_step_evaluations() -> None:
     from rl_zoo3 import callbacks, exp_manager
     from stable_baselines3.common.callbacks import EvalCallback
 
+    # exp_manager looks these names up in its own module namespace when it builds the callbacks
     if not issubclass(exp_manager.EvalCallback, _EnvStepSchedule):
-        exp_manager.EvalCallback = type("EnvStepEvalCallback", (_EnvStepSchedule, EvalCallback), {})
+        eval_callback = type("EnvStepEvalCallback", (_EnvStepSchedule, EvalCallback), {})
+        exp_manager.EvalCallback = eval_callback  # type: ignore[misc,assignment]
     if not issubclass(exp_manager.TrialEvalCallback, _EnvStepSchedule):
-        exp_manager.TrialEvalCallback = type("EnvStepTrialEvalCallback", (_EnvStepSchedule, callbacks.TrialEvalCallback), {})
+        trial_callback = type("EnvStepTrialEvalCallback", (_EnvStepSchedule, callbacks.TrialEvalCallback), {})
+        exp_manager.TrialEvalCallback = trial_callback  # type: ignore[misc,assignment]
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -338,11 +363,14 @@ def _known_args(rest: list[str], command: str) -> argparse.Namespace:
 
 
 def _default_conf(algo: str, env_id: str) -> str | None:
-    conf = CONFIG_DIR / f"{algo}.yml"
-    if not conf.is_file():
-        return None
-    table = yaml.safe_load(conf.read_text()) or {}
-    return str(conf) if env_id in table or "default" in table else None
+    """``zoo_configs/<algo>.yml``, else the first ``zoo_configs/<algo>_*.yml``, that has an entry for ``env_id``."""
+    candidates = [CONFIG_DIR / f"{algo}.yml", *sorted(CONFIG_DIR.glob(f"{algo}_*.yml"))]
+    for conf in candidates:
+        if conf.is_file():
+            table = yaml.safe_load(conf.read_text()) or {}
+            if env_id in table:
+                return str(conf)
+    return None
 
 
 def _preflight_train(known: argparse.Namespace, algo: str) -> None:
@@ -379,6 +407,31 @@ def _preflight_enjoy(known: argparse.Namespace, algo: str) -> None:
     check_env_wrappers(known.env, hyperparams, env_kwargs, algo, source=f"the run's saved config {stats_path}/config.yml")
 
 
+def register_envs() -> None:
+    """Register every env id the shipped zoo configs name: the kitchen (``import sb3_extract``) and the robosuite
+    tasks (their module imports robosuite only when an env is made)."""
+    import sb3_extract  # noqa: F401
+
+    try:
+        from sb3_extract.envs.robosuite_env import register_robosuite_envs
+    except ImportError:  # pragma: no cover - an install without that module
+        return
+    register_robosuite_envs()
+
+
+def _renders_to_window(env_id: str) -> bool:
+    """Whether the env class declares the ``human`` render mode that rl-zoo3's ``enjoy`` asks for by default."""
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
+
+    try:
+        spec = gym.spec(env_id)
+        creator = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
+    except (gym.error.Error, ImportError, AttributeError):
+        return True  # unknown here: let rl-zoo3 decide
+    return "human" in getattr(creator, "metadata", {}).get("render_modes", ["human"])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``train``, ``enjoy`` or ``optimize``; return the exit status (2 for a bad command or config)."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -387,9 +440,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     command, rest = argv[0], argv[1:]
-    import sb3_extract  # noqa: F401  (registers our envs)
-
-    register()
+    register_envs()
+    register(for_enjoy=command == "enjoy")
     if command == "optimize" and not {"-optimize", "--optimize-hyperparameters"} & set(rest):
         rest.append("--optimize-hyperparameters")
     known = _known_args(rest, command)
@@ -400,6 +452,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         rest = ["--algo", ALGO, *rest]
     if known.algo == ALGO:
         _use_env_step_evaluations()
+    if command == "enjoy" and "--no-render" not in rest and not _renders_to_window(known.env):
+        print(f"note: {known.env} has no window to render to: running with --no-render", file=sys.stderr)
+        rest.append("--no-render")
     try:
         if command == "enjoy":
             _preflight_enjoy(known, known.algo)

@@ -86,7 +86,10 @@ def _dataset(instructions):
     from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
 
     return TrajectoryDataset(
-        [Trajectory(np.zeros((3, 2)), np.zeros((3, 1)), language=text, name=f"demo_{i}") for i, text in enumerate(instructions)]
+        [
+            Trajectory(np.zeros((3, 2)), np.zeros((3, 1)), language=text, name=f"demo_{i}")
+            for i, text in enumerate(instructions)
+        ]
     )
 
 

@@ -31,7 +31,10 @@ from sb3_extract.envs.libero_env import (
 
 th.set_num_threads(1)
 
-TASKS = ["LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket", "KITCHEN_SCENE3_turn_on_the_stove"]
+TASKS = [
+    "LIVING_ROOM_SCENE2_put_both_the_alphabet_soup_and_the_tomato_sauce_in_the_basket",
+    "KITCHEN_SCENE3_turn_on_the_stove",
+]
 
 
 # ---------------------------------------------------------------------------------------------- LIBERO adapter
@@ -49,7 +52,9 @@ def fake_libero(tmp_path, monkeypatch):
     (inner / "init_files" / "libero_10").mkdir(parents=True)
     for name in TASKS:
         words = name.split("SCENE")[1].split("_", 1)[1].replace("_", " ")
-        (inner / "bddl_files" / "libero_10" / f"{name}.bddl").write_text(f"(define (problem x)\n  (:language {words.capitalize()})\n)")
+        (inner / "bddl_files" / "libero_10" / f"{name}.bddl").write_text(
+            f"(define (problem x)\n  (:language {words.capitalize()})\n)"
+        )
         (inner / "init_files" / "libero_10" / f"{name}.pruned_init").write_bytes(b"")
     monkeypatch.syspath_prepend(str(tmp_path / "site"))
     monkeypatch.setenv("LIBERO_CONFIG_PATH", str(tmp_path / "libero_config"))
@@ -78,9 +83,7 @@ def test_libero_names_what_is_missing(fake_libero, monkeypatch):
     libero_env.register_libero_envs()
     with pytest.raises(ImportError, match=r"robosuite 1\.4"):
         gym.make(libero_env.LIBERO_ENV_ID, suite="libero_10", task_id=1)
-    monkeypatch.setattr(
-        importlib.metadata, "version", lambda name: "1.4.0" if name == "robosuite" else real_version(name)
-    )
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "1.4.0" if name == "robosuite" else real_version(name))
     with pytest.raises(FileNotFoundError, match=r"scene assets folder .*assets.*Hugging Face"):
         check_libero_install("libero_10", 1)
     (fake_libero / "assets").mkdir()
@@ -149,19 +152,38 @@ def test_language_conditioned_pipeline_on_robosuite(tmp_path):
         # phase 1: skills from state differences (no image weights can be had offline)
         embeddings = embed_dataset(dataset, make_embedder("state"), progress=False)
         extraction = extract_skills(embeddings, ClusterConfig(n_skills=3, smoothing_window=3, n_init=1))
-        tiny = dict(hidden_dim=16, prior_hidden_dim=16, prior_layers=2, image_features_dim=16, z_dim=2, batch_size=8,
-                    progress_bar=False, tensorboard=False, device="cpu", val_fraction=0.0)
+        tiny = dict(
+            hidden_dim=16,
+            prior_hidden_dim=16,
+            prior_layers=2,
+            image_features_dim=16,
+            z_dim=2,
+            batch_size=8,
+            progress_bar=False,
+            tensorboard=False,
+            device="cpu",
+            val_fraction=0.0,
+        )
         config = PretrainConfig(epochs=1, max_len=10, obs_type="both", frame_stack=2, language_cond=True, **tiny)
-        library = pretrain_library(dataset, extraction, config, tmp_path / "pretrain", language_embeddings=language,
-                                   embedder={"name": "state", "kwargs": {"key": "observations"}})
+        library = pretrain_library(
+            dataset,
+            extraction,
+            config,
+            tmp_path / "pretrain",
+            language_embeddings=language,
+            embedder={"name": "state", "kwargs": {"key": "observations"}},
+        )
         assert library.config.cond_dim == MINILM_DIM
         assert sorted(library.obs_spec["keys"]) == ["image", "language", "state"]
         assert library.obs_spec["keys"]["image"]["shape"] == [6, 84, 84]
 
         # fine-tuning on target demos labelled by the saved clustering model
-        ft_config = FinetuneConfig(epochs=1, batch_size=8, progress_bar=False, tensorboard=False, device="cpu", val_fraction=0.0)
-        tuned = finetune_library(tmp_path / "pretrain" / "library", target, ft_config, tmp_path / "finetune",
-                                 language_embeddings=language[:1])
+        ft_config = FinetuneConfig(
+            epochs=1, batch_size=8, progress_bar=False, tensorboard=False, device="cpu", val_fraction=0.0
+        )
+        tuned = finetune_library(
+            tmp_path / "pretrain" / "library", target, ft_config, tmp_path / "finetune", language_embeddings=language[:1]
+        )
         assert tuned.config == library.config
     finally:
         demos.close()
@@ -171,8 +193,15 @@ def test_language_conditioned_pipeline_on_robosuite(tmp_path):
     np.testing.assert_allclose(env.language_embedding, language[0], atol=1e-6)
     assert default_embedder() is default_embedder()  # one model per process
     skill_env = SkillEnvWrapper(Monitor(env), SkillLibrary.load(tmp_path / "finetune" / "library"), cond_key="language")
-    model = PriorSAC("MultiInputSkillPolicy", skill_env, learning_starts=3, batch_size=4, buffer_size=100, seed=0,
-                     policy_kwargs=dict(net_arch=[16, 16]))
+    model = PriorSAC(
+        "MultiInputSkillPolicy",
+        skill_env,
+        learning_starts=3,
+        batch_size=4,
+        buffer_size=100,
+        seed=0,
+        policy_kwargs=dict(net_arch=[16, 16]),
+    )
     model.learn(total_timesteps=40)
     assert model.num_timesteps >= 40 and model._n_updates > 0
     sample = model.replay_buffer.observations

@@ -12,6 +12,7 @@ import gymnasium as gym
 import h5py
 import numpy as np
 import pytest
+from stable_baselines3.common.env_checker import check_env
 
 pytest.importorskip("robosuite", reason="needs the 'robosuite' extra")
 
@@ -61,6 +62,7 @@ def test_state_env_api(state_env):
         env.step(np.zeros(6))
     with pytest.raises(ValueError, match="NaN"):
         env.step(np.full(7, np.nan))
+    check_env(env)  # SB3's checker: spaces, dtypes, seeded resets
 
 
 def test_truncation_and_bad_arguments():
@@ -106,6 +108,16 @@ def test_lift_expert_succeeds(state_env):
         assert result["states"].shape[0] == result["steps"]
     with pytest.raises(ValueError, match="No scripted expert"):
         make_expert("Door")
+
+
+@pytest.mark.parametrize("task", ["Stack", "PickPlaceCan"])
+def test_other_experts_succeed(task):
+    env = RobosuiteEnv(task, seed=0)
+    try:
+        result = run_episode(env, make_expert(task, seed=0), seed=0, max_steps=200)
+    finally:
+        env.close()
+    assert result["success"] and result["steps"] < 200
 
 
 def test_demos_load_and_match_the_env(demo_file, pixel_env):

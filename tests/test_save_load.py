@@ -53,6 +53,9 @@ def test_save_load_same_predictions(tmp_path, library_path, alpha_z):
         assert th.equal(value, loaded.policy.state_dict()[key]), key
     if alpha_z == "auto":
         assert loaded.log_alpha_z is not None and th.equal(loaded.log_alpha_z, model.log_alpha_z)
+    # an explicit library path works too
+    loaded = PriorSAC.load(tmp_path / "model.zip", device="cpu", library=library_path)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], expected)
 
     # with an env: learning continues from the saved counters
     loaded = PriorSAC.load(tmp_path / "model.zip", env=env, device="cpu")

@@ -185,3 +185,24 @@ def test_report_on_demo_layout(extraction, tmp_path, monkeypatch):
     for path in written.values():
         assert path.parent == demo / "report"
         assert_png(path)
+
+
+def test_kitchen_state_renderer(tmp_path):
+    """The default frame source of filmstrips re-renders recorded kitchen states (one model for every call)."""
+    pytest.importorskip("mujoco")
+    from sb3_extract.envs.kitchen import KitchenTaskEnv
+
+    env = KitchenTaskEnv()
+    env.reset(seed=0)
+    states = []
+    for _ in range(4):
+        states.append(env.get_sim_state())
+        for _ in range(5):
+            env.step(np.ones(9))  # joint velocities: the arm moves between recorded states
+    env.close()
+    trajectory = Trajectory(observations=np.zeros((4, 59)), actions=np.zeros((4, 9)), states=np.array(states))
+    frames = viz.dataset_frame_source(TrajectoryDataset([trajectory]))
+    images = frames(0, np.array([0, 3]))
+    assert images.shape == (2, 96, 96, 3) and images.dtype == np.uint8
+    assert np.abs(images[0].astype(int) - images[1].astype(int)).mean() > 0.5  # the arm moved
+    assert_png(viz.plot_filmstrips([Segment(0, 0, 4, 0)], frames, tmp_path / "kitchen.png", n_frames=3), min_bytes=1_000)

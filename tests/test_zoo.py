@@ -61,10 +61,21 @@ def test_train_and_enjoy(kitchen_library, tmp_path, capsys):
     capsys.readouterr()
 
     # enjoy rebuilds the SkillEnvWrapper env from the saved config.yml and runs the loaded PriorSAC
-    rc = zoo.main(["enjoy", *common, "--no-render", "-n", "60"])
+    rc = zoo.main(["enjoy", *common, "-n", "60"])  # the kitchen has no window: --no-render is added
     assert rc == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "running with --no-render" in captured.err
+    out = captured.out
     assert "2 Episodes" in out and "Mean episode length: 28.00" in out
+    # as rl-zoo3 does for its own off-policy algorithms, enjoy loads the model without a full replay buffer
+    from rl_zoo3.utils import ALGOS
+
+    from sb3_extract.algos import PriorSAC
+
+    loaded = ALGOS["prior_sac"].load(run / f"{ENV_NAME}.zip")
+    assert isinstance(loaded, PriorSAC) and loaded.replay_buffer.buffer_size == 1
+    zoo.register()
+    assert ALGOS["prior_sac"] is PriorSAC
 
 
 def test_missing_library_fails_before_training(tmp_path, capsys):
@@ -127,17 +138,57 @@ def test_register_and_sampler():
     assert hyperparams_opt.HYPERPARAMS_CONVERTER["prior_sac"](params) == sampled
 
 
-@pytest.mark.parametrize("algo", ["prior_sac", "sac"])
-def test_shipped_configs(algo):
+@pytest.mark.parametrize("conf", sorted(CONFIGS.glob("*.yml")), ids=lambda p: p.name)
+def test_shipped_configs(conf):
+    """Every entry of every shipped config names a registered env and only keys the algorithm or rl-zoo3 takes."""
     from rl_zoo3.utils import ALGOS
 
+    from sb3_extract.envs.wrapper import SkillEnvWrapper
+
     zoo.register()
-    table = yaml.safe_load((CONFIGS / f"{algo}.yml").read_text())
-    assert ENV_ID in table
+    zoo.register_envs()
+    algo = "prior_sac" if conf.name.startswith("prior_sac") else conf.stem.split("_")[0]
+    table = yaml.safe_load(conf.read_text())
     zoo_keys = {"n_timesteps", "env_wrapper", "n_envs", "normalize", "frame_stack", "env_kwargs", "callback"}
     accepted = set(inspect.signature(ALGOS[algo].__init__).parameters) | zoo_keys
+    wrapper_args = set(inspect.signature(SkillEnvWrapper.__init__).parameters)
     for env_id, entry in table.items():
-        assert set(entry) <= accepted, f"{algo}.yml[{env_id}] has unknown keys {set(entry) - accepted}"
+        assert env_id in gym.registry, f"{conf.name}: the launcher does not register {env_id}"
+        assert set(entry) <= accepted, f"{conf.name}[{env_id}] has unknown keys {set(entry) - accepted}"
+        assert zoo._default_conf(algo, env_id) is not None  # the launcher finds it without -conf
         if algo == "prior_sac":
             kwargs = entry["env_wrapper"][-1][WRAPPER]
-            assert kwargs["library"] == "runs/demo/library" and kwargs["gamma"] == entry["gamma"]
+            assert set(kwargs) <= wrapper_args and kwargs["gamma"] == entry["gamma"]
+            assert str(kwargs["library"]).startswith("runs/")
+    if conf.name in ("prior_sac.yml", "sac.yml"):
+        assert ENV_ID in table
+    if conf.name == "prior_sac.yml":
+        assert table[ENV_ID]["env_wrapper"][0][WRAPPER]["library"] == "runs/demo/library"  # what `sb3-extract demo` writes
+
+
+def test_module_entry_point(tmp_path):
+    """`python -m sb3_extract.zoo ...` as users type it: one `error:` line and exit status 2, no traceback."""
+    import subprocess
+    import sys
+
+    conf = write_config(tmp_path / "prior_sac.yml", tmp_path / "missing")
+    result = subprocess.run([sys.executable, "-m", "sb3_extract.zoo", "train", "--env", ENV_ID, "-conf", str(conf)],
+                            capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert result.returncode == 2
+    assert "error:" in result.stderr and "does not exist" in result.stderr and "Traceback" not in result.stderr
+    usage = subprocess.run([sys.executable, "-m", "sb3_extract.zoo"], capture_output=True, text=True, timeout=60)
+    assert usage.returncode == 2 and "train,enjoy,optimize" in usage.stderr
+
+
+@pytest.mark.slow  # ~15 s: two short optuna trials
+def test_optimize(kitchen_library, tmp_path, capsys):
+    """Trials are evaluated (finite value) although rl-zoo3 computes their evaluation interval in env steps."""
+    pytest.importorskip("pandas")  # rl-zoo3 writes the study report with pandas
+    conf = write_config(tmp_path / "prior_sac.yml", kitchen_library)
+    rc = zoo.main(["optimize", "--env", ENV_ID, "-conf", str(conf), "-n", "300", "--n-evaluations", "1", "--n-trials", "2",
+                   "--n-startup-trials", "1", "--eval-episodes", "1", "-f", str(tmp_path / "logs"), "--no-optim-plots",
+                   "--seed", "1", "--num-threads", "1"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert out.count("finished with value: 0.0") == 2 and "-inf" not in out
+    assert list((tmp_path / "logs" / "prior_sac").glob("report_*.csv"))

@@ -19,6 +19,7 @@ COMMAND_MODULES: list[str] = [
     "sb3_extract.commands.pretrain",
     "sb3_extract.commands.finetune",
     "sb3_extract.commands.inspect",
+    "sb3_extract.commands.demo",
     "sb3_extract.commands.report",
 ]
 """Modules implementing subcommands, in the order ``--help`` lists them."""

@@ -159,7 +159,7 @@ def report_extraction(folder: Path, out: Path, options: argparse.Namespace, note
                 embeddings, [result.labels[i] for i in chosen], out / "pca.png", n_trajectories=len(chosen),
                 n_skills=n_skills, centres=result.clusterer.centres, diff=result.clusterer.config.diff, seed=options.seed,
             )
-    if options.filmstrips:
+    if options.filmstrips and dataset is not None:
         has_frames = all(t.images is not None or t.states is not None for t in dataset)
         if not has_frames:
             notes.append("filmstrips skipped: the dataset has neither images nor simulator states")
@@ -231,7 +231,10 @@ def build_report(
         multiple = len(folders) > 1
         for i, folder in enumerate(folders):
             sub = target / folder.name if multiple else target
-            plots = report_extraction(folder, sub, options, notes) if kind == "extraction" else report_library(folder, sub, notes)
+            if kind == "extraction":
+                plots = report_extraction(folder, sub, options, notes)
+            else:
+                plots = report_library(folder, sub, notes)
             written.update({f"{name}{i if multiple else ''}": path for name, path in plots.items()})
     curves: dict[str, Any] = {}
     for folder in found.runs:

@@ -18,7 +18,10 @@ comes, it counts then (as in SPiRL's ordered kitchen).
 
 from __future__ import annotations
 
+import os
 from typing import Any, Optional, Sequence
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose a backend (read at mujoco import)
 
 import gymnasium as gym
 import numpy as np

@@ -30,6 +30,7 @@ import multiprocessing as mp
 import os
 import shutil
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Optional, Sequence, Union
 
@@ -199,6 +200,32 @@ def _looks_like_id(text: str) -> bool:
     return not text.startswith(("/", "~", ".")) and len(parts) <= 3 and "-v" in parts[-1] and parts[-1].rsplit("-v", 1)[1].isdigit()
 
 
+def _create(
+    minari: Any,
+    dataset_id: str,
+    buffers: list,
+    episodes: int,
+    orders: Sequence[Sequence[str]],
+    seed: int,
+    action_noise: float,
+    variation: float,
+) -> None:
+    minari.create_dataset_from_buffers(
+        dataset_id=dataset_id,
+        buffer=buffers,
+        env=KITCHEN_TARGET_ENV_ID,
+        eval_env=KITCHEN_TARGET_ENV_ID,
+        algorithm_name="sb3_extract scripted kitchen expert",
+        author="sb3-extract",
+        code_permalink="sb3_extract/envs/kitchen_data.py",
+        description=(
+            f"Scripted Franka Kitchen demonstrations: {episodes} episodes of 4 subtasks in {len(orders)} orders "
+            f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}."
+        ),
+        requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
+    )
+
+
 def generate_kitchen_dataset(
     out: PathLike,
     episodes: int = DEFAULT_EPISODES,
@@ -275,21 +302,13 @@ def generate_kitchen_dataset(
     previous = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(tmp_root)
     try:
-        minari.create_dataset_from_buffers(
-            dataset_id=dataset_id,
-            buffer=buffers,
-            env=KITCHEN_TARGET_ENV_ID,
-            eval_env=KITCHEN_TARGET_ENV_ID,
-            algorithm_name="sb3_extract scripted kitchen expert",
-            author="sb3-extract",
-            code_permalink="sb3_extract/envs/kitchen_data.py",
-            description=(
-                f"Scripted Franka Kitchen demonstrations: {episodes} episodes of 4 subtasks in {len(orders)} orders "
-                f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}."
-            ),
-            requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
-        )
+        with warnings.catch_warnings():
+            # Minari asks for an author e-mail; a generated local dataset has none
+            warnings.filterwarnings("ignore", message=".*author_email.*")
+            _create(minari, dataset_id, buffers, episodes, orders, seed, action_noise, variation)
         built = tmp_root / dataset_id
+        for data_file in (built / "data").glob("*.hdf5"):
+            compress_hdf5(data_file)
         # a record of what was generated, beside Minari's own metadata
         (built / "generation.json").write_text(
             json.dumps(
@@ -321,6 +340,40 @@ def generate_kitchen_dataset(
     if verbose:
         print(f"{episodes} episodes, {steps} steps, {successes} complete, {steps / elapsed:.0f} steps/s -> {final}")
     return final
+
+
+def compress_hdf5(path: PathLike, level: int = 4) -> None:
+    """
+    Rewrite an HDF5 file with gzip + shuffle compression of its arrays (readers, Minari included, decompress
+    transparently). The simulator states are mostly zeros (applied forces), so this shrinks a kitchen dataset about
+    threefold. Written to a temporary file, then renamed.
+
+    :param path: HDF5 file
+    :param level: gzip level (1-9)
+    """
+    import h5py
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+
+    def copy(src: Any, dst: Any) -> None:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        for name, item in src.items():
+            if isinstance(item, h5py.Group):
+                copy(item, dst.create_group(name))
+            elif item.shape and item.size > 0 and item.dtype.kind in "biuf":
+                out = dst.create_dataset(
+                    name, data=item[()], compression="gzip", compression_opts=level, shuffle=True, chunks=True
+                )
+                for key, value in item.attrs.items():
+                    out.attrs[key] = value
+            else:
+                src.copy(item, dst, name=name)
+
+    with h5py.File(path, "r") as src, h5py.File(tmp, "w") as dst:
+        copy(src, dst)
+    os.replace(tmp, path)
 
 
 def load_kitchen_dataset(path_or_id: Optional[PathLike] = None) -> Any:

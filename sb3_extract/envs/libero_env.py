@@ -185,7 +185,9 @@ def check_libero_install(suite: str = "libero_10", task_id: int = 0) -> LiberoTa
     if not init.is_file():
         missing.append(f"the task's initial states {init}")
     if missing:
-        raise FileNotFoundError(f"Cannot build LIBERO task {suite}/{task_id} ({task.instruction!r}); missing: " + "; ".join(missing))
+        raise FileNotFoundError(
+            f"Cannot build LIBERO task {suite}/{task_id} ({task.instruction!r}); missing: " + "; ".join(missing)
+        )
     return task
 
 
@@ -214,7 +216,7 @@ def _ensure_libero_config() -> None:
 def quat_to_axis_angle(quat_xyzw: np.ndarray) -> np.ndarray:
     """Axis-angle (rotation vector) of an ``(x, y, z, w)`` quaternion, angle in ``[0, pi]`` (as robosuite's)."""
     q = np.asarray(quat_xyzw, dtype=np.float64)
-    q = q / max(np.linalg.norm(q), 1e-12)
+    q = q / max(float(np.linalg.norm(q)), 1e-12)
     if q[3] < 0:  # the same rotation with w >= 0 has its angle in [0, pi]
         q = -q
     sin_half = np.linalg.norm(q[:3])
@@ -338,7 +340,9 @@ class LiberoEnv(gym.Env):
             assert self.language_embedding is not None
             subspaces["language"] = spaces.Box(-np.inf, np.inf, self.language_embedding.shape, dtype=np.float32)
         self.observation_space = (
-            next(iter(subspaces.values())) if len(subspaces) == 1 else spaces.Dict({k: subspaces[k] for k in sorted(subspaces)})
+            next(iter(subspaces.values()))
+            if len(subspaces) == 1
+            else spaces.Dict({k: subspaces[k] for k in sorted(subspaces)})
         )
         self.action_space = spaces.Box(-1.0, 1.0, (7,), dtype=np.float32)
         self._frames: deque[np.ndarray] = deque(maxlen=self.frame_stack)

@@ -55,7 +55,7 @@ def generate_demos(
     Roll out the scripted expert of ``task`` and write its demos to ``path`` (see the module docstring).
 
     :param path: output ``.hdf5`` file (written under a temporary name, then renamed)
-    :param task: robosuite task with a scripted expert (``Lift``, ``Stack``)
+    :param task: robosuite task with a scripted expert (``Lift``, ``Stack``, ``PickPlaceCan``)
     :param n_demos: number of demos to write
     :param seed: demo ``i``'s episode is reset with seed ``seed + attempt``
     :param images: also render and store ``obs/agentview_rgb``
@@ -103,10 +103,22 @@ def generate_demos(
             f"Only {len(demos)} of {n_demos} {task} demos succeeded in {attempts} attempts; lower noise or raise max_attempts"
         )
 
-    env_args = {"env_name": task, "type": "robosuite", "state_keys": list(state_keys), "camera": camera,
-                "image_size": image_size, "controller": "OSC_POSE", "robot": "Panda",
-                "action_low": env.action_space.low.tolist(), "action_high": env.action_space.high.tolist()}
-    problem_info = {"problem_name": f"robosuite_{task.lower()}", "domain_name": "robosuite", "language_instruction": instruction}
+    env_args = {
+        "env_name": task,
+        "type": "robosuite",
+        "state_keys": list(state_keys),
+        "camera": camera,
+        "image_size": image_size,
+        "controller": "OSC_POSE",
+        "robot": "Panda",
+        "action_low": env.action_low.tolist(),
+        "action_high": env.action_high.tolist(),
+    }
+    problem_info = {
+        "problem_name": f"robosuite_{task.lower()}",
+        "domain_name": "robosuite",
+        "language_instruction": instruction,
+    }
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".hdf5.tmp", dir=path.parent)
     os.close(fd)
@@ -119,8 +131,8 @@ def generate_demos(
             data.attrs["env_args"] = json.dumps(env_args)
             data.attrs["sb3_extract_format"] = FORMAT
             # the env's action bounds, for loaders that look for them (robomimic and LIBERO files have none)
-            data.attrs["action_low"] = env.action_space.low
-            data.attrs["action_high"] = env.action_space.high
+            data.attrs["action_low"] = env.action_low
+            data.attrs["action_high"] = env.action_high
             for i, demo in enumerate(demos):
                 steps = demo["steps"]
                 group = data.create_group(f"demo_{i}")
@@ -175,7 +187,7 @@ def load_robosuite_hdf5(path: str | os.PathLike, load_images: bool = True) -> An
     with h5py.File(path, "r") as file:
         raw = file["data"].attrs.get("env_args") if "data" in file else None
     try:
-        env_args = json.loads(raw)
+        env_args = json.loads(raw) if raw is not None else {}
         state_keys = env_args["state_keys"]
     except (TypeError, KeyError, json.JSONDecodeError) as exc:
         raise ValueError(
@@ -199,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Write scripted robosuite demos in LIBERO's HDF5 layout (see the module docstring).",
     )
     parser.add_argument("--out", required=True, help="output .hdf5 file")
-    parser.add_argument("--task", default="Lift", help="Lift or Stack")
+    parser.add_argument("--task", default="Lift", help="Lift, Stack or PickPlaceCan")
     parser.add_argument("--n-demos", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-images", action="store_true", help="skip the agentview frames (much faster)")

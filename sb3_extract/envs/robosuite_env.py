@@ -203,7 +203,9 @@ class RobosuiteEnv(gym.Env):
         if "state" in self.obs_keys and missing:
             raise ValueError(f"state_keys {missing} are not observables of {task}; it has {sorted(raw)}")
         low, high = self._env.action_spec
-        self.action_space = spaces.Box(np.asarray(low, np.float32), np.asarray(high, np.float32), dtype=np.float32)
+        self.action_low = np.asarray(low, np.float32)
+        self.action_high = np.asarray(high, np.float32)
+        self.action_space = spaces.Box(self.action_low, self.action_high, dtype=np.float32)
 
         self.language_embedding: np.ndarray | None = None
         if "language" in self.obs_keys:
@@ -341,7 +343,7 @@ class RobosuiteEnv(gym.Env):
         if not np.isfinite(action).all():
             raise ValueError(f"Action contains NaN or inf: {action}")
         self._make_current()
-        raw, _, _, _ = self._env.step(np.clip(action, self.action_space.low, self.action_space.high))
+        raw, _, _, _ = self._env.step(np.clip(action, self.action_low, self.action_high))
         self._raw = dict(raw)
         self._steps += 1
         if self.use_camera:
@@ -372,6 +374,10 @@ ROBOSUITE_ENV_IDS: dict[str, tuple[dict[str, Any], int]] = {
     "sb3_extract/RobosuiteStack-v0": ({"task": "Stack", "obs_keys": ("state",)}, 300),
     "sb3_extract/RobosuiteStackLanguage-v0": ({"task": "Stack", "obs_keys": ("image", "state", "language")}, 300),
     "sb3_extract/RobosuitePickPlaceCan-v0": ({"task": "PickPlaceCan", "obs_keys": ("state",)}, 300),
+    "sb3_extract/RobosuitePickPlaceCanLanguage-v0": (
+        {"task": "PickPlaceCan", "obs_keys": ("image", "state", "language")},
+        300,
+    ),
 }
 
 

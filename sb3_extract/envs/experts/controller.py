@@ -140,6 +140,28 @@ class CartesianController:
         mujoco.mju_quat2Vel(vel, q_err, 1.0)
         return vel
 
+    def joint_action(self, q_obs: np.ndarray, target_qpos: np.ndarray, gripper: float, max_step: float = 0.1) -> np.ndarray:
+        """
+        One kitchen action moving the arm in joint space towards ``target_qpos`` (all joints arriving together), used
+        to change the arm's inverse-kinematics branch, which Cartesian control cannot do.
+
+        :param q_obs: the 9 robot joint readings of the latest observation
+        :param target_qpos: 7 arm joint angles
+        :param gripper: finger opening in [0, 1]
+        :param max_step: largest joint change per step (rad)
+        :return: action in [-1, 1]^9
+        """
+        q = self.data.qpos[:9].copy()
+        goal = np.clip(np.asarray(target_qpos, dtype=np.float64), self.joint_low + 0.02, self.joint_high - 0.02)
+        delta = goal - q[:N_ARM]
+        largest = float(np.max(np.abs(delta)))
+        if largest > max_step:
+            delta *= max_step / largest
+        target = np.empty(9)
+        target[:N_ARM] = q[:N_ARM] + self.joint_gain * delta + self.data.qfrc_bias[:N_ARM] / self.kp[:N_ARM]
+        target[7:9] = 0.04 * float(np.clip(gripper, 0.0, 1.0))
+        return np.clip((target - np.asarray(q_obs[:9])) / self.step_scale, -1.0, 1.0)
+
     def action(
         self,
         q_obs: np.ndarray,
@@ -149,6 +171,7 @@ class CartesianController:
         speed: float = 0.3,
         angular_speed: float = 1.2,
         posture_gain: float | None = None,
+        rest_qpos: np.ndarray | None = None,
     ) -> np.ndarray:
         """
         One kitchen action towards a target pose.
@@ -160,6 +183,7 @@ class CartesianController:
         :param speed: largest end-effector speed (m/s)
         :param angular_speed: largest angular speed (rad/s)
         :param posture_gain: override of ``k_n`` for this step
+        :param rest_qpos: override of ``q_rest`` for this step
         :return: action in [-1, 1]^9
         """
         q = self.data.qpos[:9].copy()
@@ -175,6 +199,7 @@ class CartesianController:
         jac = np.vstack([self._jacp[:, :N_ARM], self._jacr[:, :N_ARM]])
         err = np.concatenate([err_p, err_r])
         k_n = self.posture_gain if posture_gain is None else float(posture_gain)
+        rest = self.rest_qpos if rest_qpos is None else np.clip(rest_qpos, self.joint_low + 0.05, self.joint_high - 0.05)
         active = np.ones(N_ARM, dtype=bool)
         for _ in range(3):
             # a joint at its limit and pushed further is taken out, so the others make up for it
@@ -183,7 +208,7 @@ class CartesianController:
             jac_pinv = jac_a.T @ np.linalg.solve(jjt, np.eye(6))
             dq = jac_pinv @ err
             null = np.diag(active.astype(float)) - jac_pinv @ jac_a
-            dq += null @ (k_n * (self.rest_qpos - q[:N_ARM]))
+            dq += null @ (k_n * (rest - q[:N_ARM]))
             q_next = q[:N_ARM] + dq
             blocked = ((q_next < self.joint_low + 0.02) & (dq < 0)) | ((q_next > self.joint_high - 0.02) & (dq > 0))
             if not np.any(blocked & active):

@@ -7,7 +7,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from sb3_extract.envs.experts.controller import CartesianController
-from sb3_extract.envs.experts.plans import PLANNERS, PlanParams, Waypoint, plan_kettle
+from sb3_extract.envs.experts.plans import PlanParams, Waypoint, make_plan
 from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done, validate_tasks
 
 #: arm joints perturbed at the start (+-rad) and kettle xy perturbation (+-m) used for robustness and variety
@@ -104,10 +104,7 @@ class KitchenExpert:
         task = self.tasks[self.task_index]
         params = PlanParams.sample(self.rng, self.variation)
         model, data, site = self.env.model, self.env.data, self.controller.site_id
-        if task == "kettle":
-            self._plan = plan_kettle(model, data, params, site, rng=self.rng if self.variation > 0 else None)
-        else:
-            self._plan = PLANNERS[task](model, data, params, site)
+        self._plan = make_plan(task, model, data, params, site, rng=self.rng if self.variation > 0 else None)
         self._phase = 0
         self._phase_steps = 0
 
@@ -116,6 +113,8 @@ class KitchenExpert:
             return True
         if self._phase_steps < wp.min_steps:
             return False
+        if wp.joint_target is not None:
+            return float(np.max(np.abs(self.env.data.qpos[:7] - wp.joint_target))) < wp.tol
         if wp.until is not None:
             return bool(wp.until(self.env.data))
         err_p, err_r = self.controller.pose_error(pos, rot)
@@ -158,6 +157,9 @@ class KitchenExpert:
                 continue
             break
         self._phase_steps += 1
+        if wp.joint_target is not None:
+            action = self.controller.joint_action(self.env.state_observation, wp.joint_target, wp.gripper)
+            return self._noisy(action, wp.noise_scale)
         speed = wp.speed
         if wp.ramp > 0:
             # trapezoid-like profile: ramp up over `ramp` steps, slow down within ~ramp/2 steps of the target
@@ -171,9 +173,13 @@ class KitchenExpert:
             speed=speed,
             angular_speed=wp.angular_speed,
             posture_gain=wp.posture,
+            rest_qpos=wp.rest,
         )
-        if self.action_noise > 0:
-            action = np.clip(action + self.rng.normal(0.0, self.action_noise, action.shape), -1.0, 1.0)
+        return self._noisy(action, wp.noise_scale)
+
+    def _noisy(self, action: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        if self.action_noise > 0 and scale > 0:
+            action = np.clip(action + self.rng.normal(0.0, self.action_noise * scale, action.shape), -1.0, 1.0)
         return action
 
 

@@ -21,7 +21,7 @@ from sb3_extract.envs.experts.controller import gripper_rotation, rot_z
 
 GRASP_DEPTH = 0.025
 KNOB_DEPTH = 0.036
-KNOB_LEAD = float(__import__("os").environ.get("KL", 0.35))
+KNOB_LEAD = 0.35
 KETTLE_POSTURE_GAIN = 0.2
 #: pre-grasp stand-off along the approach axis (m)
 STANDOFF = 0.12
@@ -44,6 +44,9 @@ class Waypoint:
     :param until: optional ``data -> bool``; when given, the phase ends when it is true (not on reaching the pose)
     :param angular_speed: largest angular speed (rad/s)
     :param posture: null-space posture gain for this phase (``None``: the controller's)
+    :param rest: null-space rest posture (7 joint angles) for this phase (``None``: the controller's)
+    :param noise_scale: scale of the expert's action noise in this phase (small where the clearance is small)
+    :param joint_target: if given, the phase moves the arm in joint space to these 7 angles (``pose`` is ignored)
     :param ramp: accelerate over this many steps and slow down near the target (a carried kettle swings on its handle)
     """
 
@@ -58,6 +61,9 @@ class Waypoint:
     angular_speed: float = 1.5
     ramp: int = 0
     posture: Optional[float] = None
+    rest: Optional[np.ndarray] = None
+    joint_target: Optional[np.ndarray] = None
+    noise_scale: float = 1.0
 
 
 @dataclass
@@ -105,6 +111,9 @@ def _approach(
     gripper: float,
     shift: np.ndarray | None = None,
     depth: float = GRASP_DEPTH,
+    pre_tol: float = 0.03,
+    approach_speed: float = 0.3,
+    precise: bool = False,
 ) -> list[Waypoint]:
     # stand off on the approach axis, then slide in so that the handle sits between the pads
     axis = rot[:, 2]
@@ -114,8 +123,10 @@ def _approach(
     s = p.speed_scale
     return [
         # the stand-off point is only a via point: loose tolerance
-        Waypoint("pre", _fixed(pre, rot), gripper=gripper, speed=0.8 * s, tol=0.03, max_steps=45, angular_speed=2.5 * s),
-        Waypoint("approach", _fixed(grasp, rot), gripper=gripper, speed=0.3 * s, tol=0.007, max_steps=25),
+        Waypoint("pre", _fixed(pre, rot), gripper=gripper, speed=0.8 * s, tol=pre_tol, max_steps=45, angular_speed=2.5 * s),
+        Waypoint(
+            "approach", _fixed(grasp, rot), gripper=gripper, speed=approach_speed * s, tol=0.007, max_steps=30, noise_scale=0.2 if precise else 1.0
+        ),
     ]
 
 
@@ -296,9 +307,13 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optiona
     """
     rot = gripper_rotation(roll=-np.pi / 2)
     handle = _site(data, "kettle_site")
-    # the open fingertips clear the handle bar by only 8 mm above and below: no vertical jitter here
+    # no vertical jitter of the grasp point here (see below)
     p = PlanParams(p.offset * np.array([1.0, 1.0, 0.0]), p.speed_scale, p.goal_scale, p.standoff)
-    plan = _approach(model, data, handle, rot, p, gripper=1.0)
+    # line up precisely before sliding in: the open fingertips clear the handle by 8 mm above and below
+    # (the upper finger also sags 3 mm under gravity, hence the grasp point 2 mm above the bar's axis), slowly and with
+    # little action noise
+    handle = handle + np.array([0.0, 0.0, 0.002])
+    plan = _approach(model, data, handle, rot, p, gripper=1.0, pre_tol=0.005, approach_speed=0.15, precise=True)
     plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=7, min_steps=7))
     # where the kettle body goes (goal -0.23, 0.75) and the handle's offset from the body
     body = data.body("kettle").xpos.copy()
@@ -319,6 +334,57 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optiona
     for wp in plan:
         wp.posture = KETTLE_POSTURE_GAIN
     return plan
+
+
+#: arm postures (7 joints) the null space pulls towards for each subtask: where the nominal plan grasps from the kitchen's
+#: start, with headroom on joint 7, which turns the knob. Reached in another posture (after the kettle or the microwave)
+#: the knob slips in the fingers mid-turn. The other subtasks do best with the controller's default posture.
+REST_POSTURES: dict[str, np.ndarray] = {
+    "bottom burner": np.array([-1.36, -1.23, 1.5, -2.28, 0.0, 1.9, 1.0]),
+    "top burner": np.array([-1.28, -0.92, 1.38, -2.23, 0.0, 1.9, 0.8]),
+}
+#: arm postures in front of the knobs (the nominal plan's stand-off point): the knob plans start with a joint-space
+#: move there, which also undoes a flipped wrist (joint 5 near -2.4 after the kettle) that leaves joint 7 no range
+PRE_POSTURES: dict[str, np.ndarray] = {
+    "bottom burner": np.array([-1.06, -1.23, 1.42, -2.56, 0.06, 2.0, 1.15]),
+    "top burner": np.array([-0.92, -0.98, 1.21, -2.53, 0.04, 1.99, 0.85]),
+}
+#: joint 5 farther than this (rad) from the knob's stand-off posture means a flipped wrist
+WRIST_FLIP_THRESHOLD = 1.0
+#: posture gain while moving to a handle (``pre`` / ``approach``)
+APPROACH_POSTURE_GAIN = float(__import__("os").environ.get("APG", 0.3))
+
+
+def _with_posture(task: str, plan: list[Waypoint], data: Any) -> list[Waypoint]:
+    if task not in REST_POSTURES:
+        return plan
+    if task in PRE_POSTURES and abs(float(data.qpos[4]) - PRE_POSTURES[task][4]) > WRIST_FLIP_THRESHOLD:
+        plan.insert(
+            0,
+            Waypoint("unwind", plan[0].pose, gripper=plan[0].gripper, speed=0.0, tol=0.1, max_steps=30, joint_target=PRE_POSTURES[task]),
+        )
+    for wp in plan:
+        wp.rest = REST_POSTURES[task]
+        if wp.posture is None and wp.name in ("pre", "approach"):
+            wp.posture = APPROACH_POSTURE_GAIN
+    return plan
+
+
+def make_plan(task: str, model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optional[np.random.Generator] = None) -> list[Waypoint]:
+    """
+    The waypoint plan of one subtask from the current simulator state.
+
+    :param task: subtask name
+    :param model: ``mujoco.MjModel``
+    :param data: ``mujoco.MjData``
+    :param p: plan randomisation
+    :param ee_site: end-effector site id
+    :param rng: random generator for the kettle's drop point (``None``: nominal)
+    :return: list of waypoints
+    """
+    if task == "kettle":
+        return _with_posture(task, plan_kettle(model, data, p, ee_site, rng=rng), data)
+    return _with_posture(task, PLANNERS[task](model, data, p, ee_site), data)
 
 
 PLANNERS: dict[str, Callable[..., list[Waypoint]]] = {

@@ -1,4 +1,4 @@
-"""Scripted experts for robosuite tasks through the ``OSC_POSE`` controller (Lift, Stack).
+"""Scripted experts for robosuite tasks through the ``OSC_POSE`` controller (Lift, Stack, PickPlaceCan).
 
 Each expert is a small state machine over way-points in the world frame, read from robosuite's observables
 (``robot0_eef_pos``, ``robot0_eef_quat``, the objects' ``*_pos`` / ``*_quat``). One control step towards a
@@ -37,7 +37,9 @@ def _quat_xyzw(quat: np.ndarray) -> Rotation:
 
 def _yaw_mod_90(quat: np.ndarray) -> float:
     """Yaw of a box about the world z axis, folded into [-45, 45) degrees (a cube looks the same every 90)."""
-    yaw = _quat_xyzw(quat).as_euler("xyz")[2]
+    # heading of the box's x axis in the table plane (no Euler angles: no gimbal lock for a tilted box)
+    x_axis = _quat_xyzw(quat).as_matrix()[:, 0]
+    yaw = np.arctan2(x_axis[1], x_axis[0])
     return float((yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4)
 
 
@@ -213,12 +215,78 @@ class StackExpert(_WaypointExpert):
         return self._move(raw_obs, eef + [0.0, 0.0, 0.05], place_rot, OPEN)
 
 
-EXPERTS: dict[str, type[_WaypointExpert]] = {"Lift": LiftExpert, "Stack": StackExpert}
+class PickPlaceCanExpert(_WaypointExpert):
+    """PickPlaceCan: pick the can from the left bin, carry it high over its target bin, lower it, release, retreat.
+
+    The target bin position is not an observable: :meth:`set_target` takes it from the robosuite env
+    (``target_bin_placements``); :func:`run_episode` calls it.
+    """
+
+    n_phases = 8
+    PHASES = ("hover", "descend", "grasp", "lift", "carry", "lower", "release", "retreat")
+    carry_height = 0.25  # above the bins' floor, clear of the bin walls
+
+    def __init__(self, config: ExpertConfig | None = None, seed: int | None = None) -> None:
+        super().__init__(config, seed)
+        self.target: np.ndarray | None = None
+
+    def set_target(self, robosuite_env: Any) -> None:
+        """Read the can's target position (centre of its bin quadrant) from robosuite's ``PickPlace`` env."""
+        self.target = np.asarray(robosuite_env.target_bin_placements[robosuite_env.object_to_id["can"]], dtype=np.float64)
+
+    def act(self, raw_obs: dict[str, Any]) -> np.ndarray:
+        if self.target is None:
+            raise RuntimeError("PickPlaceCanExpert needs set_target(env.robosuite_env) before acting")
+        cfg = self.config
+        can = np.asarray(raw_obs["Can_pos"], dtype=np.float64)
+        eef = np.asarray(raw_obs["robot0_eef_pos"], dtype=np.float64)
+        rot = self._start_rot  # a cylinder: any yaw grasps it
+        high = self.target[2] + self.carry_height
+        if self.phase == 0:
+            target = can + [0.0, 0.0, self._hover]
+            if self._reached(raw_obs, target, 2 * cfg.pos_tol):
+                self.phase = 1
+            return self._move(raw_obs, target, rot, OPEN)
+        if self.phase == 1:
+            target = can + [0.0, 0.0, 0.01]
+            if self._reached(raw_obs, target, 0.01):
+                self.phase = 2
+            return self._move(raw_obs, target, rot, OPEN)
+        if self.phase == 2:
+            if self._wait(cfg.grasp_steps):
+                self.phase = 3
+            return self._move(raw_obs, eef, rot, CLOSE)
+        if self.phase == 3:
+            target = np.array([eef[0], eef[1], high])
+            if self._reached(raw_obs, target, 0.03):
+                self.phase = 4
+            return self._move(raw_obs, target, rot, CLOSE)
+        above = np.array([self.target[0], self.target[1], high]) + (eef - can) * [1.0, 1.0, 0.0]
+        if self.phase == 4:
+            # the bin quadrant is wide (success within a quarter bin of its centre): a coarse xy tolerance does
+            if np.linalg.norm((eef - above)[:2]) < 0.03:
+                self.phase = 5
+            return self._move(raw_obs, above, rot, CLOSE)
+        drop = np.array([above[0], above[1], self.target[2] + 0.12])
+        if self.phase == 5:
+            # lowered far enough, or the can already rests on the bin floor
+            if eef[2] < drop[2] + 0.01 or self._wait(40):
+                self._timer = 0
+                self.phase = 6
+            return self._move(raw_obs, drop, rot, CLOSE)
+        if self.phase == 6:
+            if self._wait(cfg.grasp_steps):
+                self.phase = 7
+            return self._move(raw_obs, eef, rot, OPEN)
+        return self._move(raw_obs, np.array([eef[0], eef[1], high]), rot, OPEN)
+
+
+EXPERTS: dict[str, type[_WaypointExpert]] = {"Lift": LiftExpert, "Stack": StackExpert, "PickPlaceCan": PickPlaceCanExpert}
 
 
 def make_expert(task: str, config: ExpertConfig | None = None, seed: int | None = None) -> _WaypointExpert:
     """
-    :param task: robosuite task name with a scripted expert (``Lift``, ``Stack``)
+    :param task: robosuite task name with a scripted expert (``Lift``, ``Stack``, ``PickPlaceCan``)
     :return: a fresh expert
     """
     if task not in EXPERTS:
@@ -239,6 +307,8 @@ def run_episode(env: Any, expert: _WaypointExpert, seed: int | None = None, max_
     """
     obs, info = env.reset(seed=seed)
     expert.reset(env.raw_observation)
+    if hasattr(expert, "set_target"):
+        expert.set_target(env.robosuite_env)
     observations, actions, raws, states = [], [], [], []
     success = bool(info.get("is_success", False))
     for _ in range(max_steps):
@@ -283,4 +353,13 @@ def success_rate(
     return float(np.mean([r["success"] for r in results])), float(np.mean([r["steps"] for r in results]))
 
 
-__all__ = ["EXPERTS", "ExpertConfig", "LiftExpert", "StackExpert", "make_expert", "run_episode", "success_rate"]
+__all__ = [
+    "EXPERTS",
+    "ExpertConfig",
+    "LiftExpert",
+    "PickPlaceCanExpert",
+    "StackExpert",
+    "make_expert",
+    "run_episode",
+    "success_rate",
+]

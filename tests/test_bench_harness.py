@@ -1,0 +1,155 @@
+"""The kitchen benchmark harness (benchmarks/run.py): end to end on a tiny budget, resume, report maths."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+RUN = REPO / "benchmarks" / "run.py"
+
+TINY_CONFIG = """
+dataset: {episodes: 3, seed: 0, workers: 1, max_steps: 60}
+env: {max_episode_steps: 30}
+extract:
+  cluster: {n_skills: 2, seed: 0}
+  pretrain: {epochs: 1, hidden_dim: 8, prior_hidden_dim: 8, prior_layers: 2, batch_size: 8, val_fraction: 0.0, max_len: 10}
+  algo: {learning_starts: 20, batch_size: 8, buffer_size: 500, policy_kwargs: {net_arch: [8]}}
+spirl:
+  pretrain: {epochs: 1, hidden_dim: 8, prior_hidden_dim: 8, prior_layers: 2, batch_size: 8, val_fraction: 0.0}
+  algo: {learning_starts: 20, batch_size: 8, buffer_size: 500, policy_kwargs: {net_arch: [8]}}
+sac:
+  algo: {learning_starts: 20, batch_size: 8, buffer_size: 500, policy_kwargs: {net_arch: [8]}}
+bc_sac:
+  bc: {epochs: 1, batch_size: 64}
+  algo: {learning_starts: 20, batch_size: 8, buffer_size: 500, policy_kwargs: {net_arch: [8]}}
+"""
+
+
+def _load_harness():
+    spec = importlib.util.spec_from_file_location("bench_run", RUN)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+harness = _load_harness()
+
+
+def _run(*args: str) -> str:
+    env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, str(RUN), *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc.stdout
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_sweep_report_and_resume(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY_CONFIG)
+    out = tmp_path / "results"
+    common = ["--seeds", "0", "--eval-every", "40", "--eval-episodes", "1", "--out", str(out), "--config", str(config)]
+    log = _run("--methods", "extract,spirl,sac,bc_sac", "--env-steps", "80", "--jobs", "2", *common)
+    csv_path = out / "kitchen.csv"
+    rows = _rows(csv_path)
+    assert list(rows[0])[:4] == ["method", "seed", "env_steps", "return"]
+    got = sorted((r["method"], int(r["env_steps"])) for r in rows)
+    assert got == sorted((m, s) for m in ("extract", "spirl", "sac", "bc_sac") for s in (0, 40, 80))
+    for row in rows:
+        assert 0.0 <= float(row["return"]) <= 4.0 and 0.0 <= float(row["return_stochastic"]) <= 4.0
+        assert int(row["actual_env_steps"]) >= int(row["env_steps"])
+    spirl_steps = [int(r["actual_env_steps"]) for r in rows if r["method"] == "spirl"]
+    assert all(s % 10 == 0 for s in spirl_steps)  # SPiRL skills are exactly H=10 env steps
+    assert "behaviour cloning" in log
+    # shared artifacts are cached once under the results folder
+    cache = out / "cache"
+    assert len(list(cache.glob("dataset_e3_s0"))) == 1
+    assert len(list(cache.glob("library_extract_*/final_library"))) == 1
+    assert len(list(cache.glob("library_spirl_*/final_library"))) == 1
+
+    # a second identical sweep computes nothing
+    before = csv_path.read_text()
+    log = _run("--methods", "extract,spirl,sac,bc_sac", "--env-steps", "80", "--jobs", "1", *common)
+    assert log.count("skipped") == 4
+    assert csv_path.read_text() == before
+
+    # a longer budget resumes from the checkpoint (model + replay buffer), not from scratch
+    log = _run("--methods", "sac,spirl", "--env-steps", "120", "--jobs", "1", *common)
+    assert "[sac seed 0] resuming from 80 env steps" in log
+    assert "[spirl seed 0] resuming from 80 env steps" in log
+    rows = _rows(csv_path)
+    assert len(rows) == 14
+    sac = [r for r in rows if r["method"] == "sac"]
+    assert [int(r["env_steps"]) for r in sac] == [0, 40, 80, 120]
+    assert float(sac[-1]["train_wall_s"]) >= float(sac[-2]["train_wall_s"])  # cumulative over the two sessions
+
+    log = _run("report", "--out", str(out))
+    assert (out / "kitchen.png").stat().st_size > 10_000
+    table = (out / "kitchen.md").read_text()
+    for method in ("extract", "spirl", "sac", "bc_sac"):
+        assert f"| {method} | 1 |" in table
+    assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
+
+
+def _write(path: Path, rows: list[tuple]) -> None:
+    for method, seed, steps, ret, wall in rows:
+        harness.append_row(path, {"method": method, "seed": seed, "env_steps": steps, "return": ret,
+                                  "return_stochastic": ret, "return_std": 0, "return_stochastic_std": 0,
+                                  "actual_env_steps": steps, "train_wall_s": wall, "train_env_steps_per_s": 0,
+                                  "eval_wall_s": 0, "config": "x"})
+
+
+def test_report_table_by_hand(tmp_path):
+    path = tmp_path / "kitchen.csv"
+    # extract: seeds reach mean 1.5 at 100k and mean 3.0 at 300k; sac never leaves 0 within 100k
+    _write(path, [("extract", 0, 0, 0.0, 0), ("extract", 1, 0, 0.0, 0),
+                  ("extract", 0, 100_000, 1.0, 500), ("extract", 1, 100_000, 2.0, 500),
+                  ("extract", 0, 300_000, 3.0, 1500), ("extract", 1, 300_000, 3.0, 1500),
+                  ("sac", 0, 0, 0.0, 0), ("sac", 0, 100_000, 0.0, 2500)])
+    lines = harness.report_table(harness.read_rows(path), "return")
+    extract = next(line for line in lines if line.startswith("| extract"))
+    cells = [c.strip() for c in extract.strip("|").split("|")]
+    assert cells[:3] == ["extract", "2", "300k"]
+    assert cells[3] == "1.50 +- 0.50 (n=2)" and cells[4] == "3.00 +- 0.00 (n=2)" and cells[5] == "not run"
+    assert cells[6:9] == ["100k", "300k", "300k"]
+    assert cells[9:] == ["500", "200"]  # 300k steps in 1500 s
+    sac = [c.strip() for c in next(line for line in lines if line.startswith("| sac")).strip("|").split("|")]
+    assert sac[6:9] == ["> 100k", "> 100k", "> 100k"] and sac[-1] == "40"
+
+
+def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):
+    path = tmp_path / "kitchen.csv"
+    _write(path, [("sac", 0, 0, 0.0, 0)])
+    with open(path, "a") as handle:
+        handle.write("sac,0,100")  # a crash in the middle of a row
+    _write(path, [("sac", 0, 200, 1.0, 10)])
+    assert harness.finished(path, "sac", 0) == {0, 200}
+    foreign = tmp_path / "other.csv"
+    foreign.write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="not a results file"):
+        harness.read_rows(foreign)
+
+
+def test_arguments_are_checked(tmp_path):
+    assert harness.milestones(250, 100) == [0, 100, 200, 250]
+    assert harness.parse_budgets(300, ["sac=100"], ["extract", "sac"]) == {"extract": 300, "sac": 100}
+    with pytest.raises(ValueError, match="METHOD=ENV_STEPS"):
+        harness.parse_budgets(300, ["ppo=1"], ["sac"])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sac: {algo: {}, typo: 1}\n")
+    with pytest.raises(ValueError, match="unknown keys \\['typo'\\] in section 'sac'"):
+        harness.load_config(bad)
+    with pytest.raises(FileNotFoundError, match="No benchmark config"):
+        harness.load_config(tmp_path / "missing.yaml")
+    with pytest.raises(FileNotFoundError, match="No results"):
+        harness.write_report(tmp_path)

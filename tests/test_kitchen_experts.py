@@ -1,0 +1,77 @@
+import numpy as np
+import pytest
+
+from sb3_extract.envs.experts import (
+    ARM_PERTURBATION,
+    KETTLE_PERTURBATION,
+    CartesianController,
+    KitchenExpert,
+    gripper_rotation,
+    perturb_start,
+    run_expert,
+)
+from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv
+
+
+@pytest.mark.parametrize("task", ALL_SUBTASKS)
+def test_each_subtask_succeeds_from_a_perturbed_start(task):
+    env = KitchenTaskEnv(tasks=(task,), max_episode_steps=None)
+    result = run_expert(env, (task,), seed=1, max_steps=200, perturb=True)
+    assert result["success"], result
+    assert result["return"] == 1.0
+
+
+def test_two_subtask_chain():
+    env = KitchenTaskEnv(tasks=("microwave", "light switch"), max_episode_steps=None)
+    result = run_expert(env, ("microwave", "light switch"), seed=0, max_steps=300)
+    assert result["success"] and result["return"] == 2.0
+
+
+def test_perturb_start_within_bounds():
+    env = KitchenTaskEnv()
+    env.reset(seed=0)
+    q0 = env.data.qpos.copy()
+    obs = perturb_start(env, np.random.default_rng(0))
+    dq = env.data.qpos - q0
+    assert 0 < np.max(np.abs(dq[:7])) <= ARM_PERTURBATION + 1e-9
+    assert 0 < np.max(np.abs(dq[23:25])) <= KETTLE_PERTURBATION + 1e-9
+    # the observation is refreshed (up to the env's observation noise)
+    np.testing.assert_allclose(obs[:7], env.data.qpos[:7], atol=0.02)
+
+
+def test_expert_is_deterministic_given_its_rng():
+    actions = []
+    for _ in range(2):
+        env = KitchenTaskEnv(tasks=("kettle",))
+        env.reset(seed=3)
+        rng = np.random.default_rng(3)
+        perturb_start(env, rng)
+        expert = KitchenExpert(env, ("kettle",), rng=rng, action_noise=0.05)
+        run = []
+        for _ in range(15):
+            action = expert.act()
+            env.step(action)
+            run.append(action)
+        actions.append(np.array(run))
+    np.testing.assert_array_equal(actions[0], actions[1])
+    assert np.all(np.abs(actions[0]) <= 1.0)
+
+
+def test_cartesian_controller_reaches_a_pose():
+    env = KitchenTaskEnv(max_episode_steps=None)
+    obs, _ = env.reset(seed=0)
+    ctrl = CartesianController(env.model, env.data, joint_limits=env.kitchen.robot_env.robot_pos_bound[:7])
+    target = ctrl.position + np.array([0.05, 0.15, 0.1])
+    rot = gripper_rotation(roll=-0.5)
+    for _ in range(40):
+        obs, *_ = env.step(ctrl.action(obs, target, rot, 1.0))
+    pos_err, rot_err = ctrl.pose_error(target, rot)
+    # gravity compensation keeps the static error at millimetres
+    assert pos_err < 0.005 and rot_err < 0.02
+
+
+def test_expert_rejects_other_envs():
+    import gymnasium as gym
+
+    with pytest.raises(ValueError):
+        KitchenExpert(gym.make("CartPole-v1"), ("kettle",))
