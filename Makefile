@@ -4,7 +4,7 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= kitchen,data,zoo,plots,notebooks,dev
+EXTRAS ?= kitchen,data,zoo,plots,notebooks,language,robosuite,dev
 TORCH ?= torch==2.13.0
 export MUJOCO_GL ?= egl
 
@@ -18,6 +18,8 @@ $(BIN)/activate:
 $(VENV)/.installed: $(BIN)/activate setup.cfg pyproject.toml
 	$(BIN)/python -m pip install --quiet "$(TORCH)"
 	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
+	# robosuite 1.5.2 without its mink pin (numpy<2); mink only serves a humanoid IK
+	$(BIN)/python -m pip install --quiet --no-deps "robosuite==1.5.2"
 	touch $@
 
 venv: $(VENV)/.installed

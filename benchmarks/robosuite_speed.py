@@ -4,8 +4,8 @@
    ``state`` observations, ``image + state`` (agentview 84x84, 2 stacked frames) with the fast render settings, and
    the same with robosuite's default render quality. Wall-clock and CPU time per step are both reported: the
    machine may be shared, and CPU time is what the env itself costs.
-2. Success rate and mean length of the scripted Lift, Stack and PickPlaceCan experts over ``--episodes`` seeds, without and with
-   the action noise that :func:`sb3_extract.envs.robosuite_data.generate_demos` uses (0.05).
+2. Success rate and mean length of the scripted Lift, Stack and PickPlaceCan experts over ``--episodes`` seeds,
+   without and with the action noise that :func:`sb3_extract.envs.robosuite_data.generate_demos` uses (0.05).
 
 Usage::
 

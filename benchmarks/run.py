@@ -38,7 +38,6 @@ import hashlib
 import json
 import multiprocessing as mp
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -351,9 +350,39 @@ def run_one(task: dict[str, Any]) -> str:
         return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
     identity = short_hash([method, config[method], config["env"], task["dataset"], task.get("library")])
     run_dir.mkdir(parents=True, exist_ok=True)
-    state_path = run_dir / "state.json"
+    lock = open(run_dir / ".lock", "w")  # one process per run, even across concurrent sweeps
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        return f"{tag} is running in another process: skipped here"
+    try:
+        return _train_and_evaluate(task, method, seed, config, csv_path, run_dir, points, tag, identity)
+    finally:
+        lock.close()
+
+
+def _train_and_evaluate(task: dict[str, Any], method: str, seed: int, config: dict[str, Any], csv_path: Path,
+                        run_dir: Path, points: list[int], tag: str, identity: str) -> str:
+    """The body of :func:`run_one`, under the run's lock."""
+    todo = [m for m in points if m not in finished(csv_path, method, seed)]  # re-read: another process may have run
+    if not todo:
+        return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
     train_env = make_env(method, task.get("library"), config["env"], seed)
     eval_env = make_env(method, task.get("library"), config["env"], 10_000 + seed)
+    try:
+        return _run_milestones(task, method, seed, config, csv_path, run_dir, points, todo, tag, identity,
+                               train_env, eval_env)
+    finally:
+        train_env.close()
+        eval_env.close()
+
+
+def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[str, Any], csv_path: Path,
+                    run_dir: Path, points: list[int], todo: list[int], tag: str, identity: str, train_env: Any,
+                    eval_env: Any) -> str:
+    """Load or build the model, then train to each milestone, checkpoint and evaluate."""
+    state_path = run_dir / "state.json"
     algo = _algo_class(method)
     if state_path.exists():
         state = json.loads(state_path.read_text())
@@ -381,7 +410,9 @@ def run_one(task: dict[str, Any]) -> str:
         if point < state["milestone"] or (point == state["milestone"] and point not in todo):
             continue  # behind the checkpoint
         if model.num_timesteps < point:
-            if deadline and time.time() + last_chunk_s > deadline:
+            # the chunk's expected duration: the last one, else the run's mean speed so far (after a resume)
+            expected = last_chunk_s or (point - model.num_timesteps) * state["train_wall_s"] / max(model.num_timesteps, 1)
+            if deadline and time.time() + expected > deadline:
                 return f"{tag} stopped at {model.num_timesteps} env steps (time limit); rerun to resume"
             start = time.perf_counter()
             model.learn(point - model.num_timesteps, reset_num_timesteps=False)
@@ -405,8 +436,6 @@ def run_one(task: dict[str, Any]) -> str:
             })
             print(f"{tag} {point} env steps: return {scores['det']:.2f} (deterministic) {scores['sto']:.2f} "
                   f"(stochastic), {speed:.0f} env steps/s", flush=True)
-    train_env.close()
-    eval_env.close()
     return f"{tag} finished {points[-1]} env steps"
 
 
@@ -449,7 +478,8 @@ def report_table(rows: list[dict[str, str]], column: str) -> list[str]:
         for row in rows:  # the last evaluation of each seed carries its cumulative training time
             if row["method"] == method and int(row["env_steps"]) >= last.get(int(row["seed"]), (-1, None))[0]:
                 last[int(row["seed"])] = (int(row["env_steps"]), row)
-        speeds = [int(r["actual_env_steps"]) / float(r["train_wall_s"]) for _, r in last.values() if float(r["train_wall_s"]) > 0]
+        speeds = [int(r["actual_env_steps"]) / float(r["train_wall_s"])
+                  for _, r in last.values() if float(r["train_wall_s"]) > 0]
         cells.append(f"{1e5 / np.mean(speeds):.0f}" if speeds else "-")
         cells.append(f"{np.mean(speeds):.0f}" if speeds else "-")
         lines.append("| " + " | ".join(cells) + " |")
@@ -468,7 +498,8 @@ def write_report(out: Path) -> tuple[Path, Path]:
     if not rows:
         raise FileNotFoundError(f"No results in {csv_path}: run the sweep first (python benchmarks/run.py --methods ...)")
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
-    for ax, column, title in zip(axes, ("return", "return_stochastic"), ("deterministic policy", "stochastic policy")):
+    panels = (("return", "deterministic policy"), ("return_stochastic", "stochastic policy"))
+    for ax, (column, title) in zip(axes, panels, strict=True):
         curves = _curves(rows, column)
         for method in _ordered(curves):
             steps = np.array(sorted(curves[method]))
@@ -490,7 +521,7 @@ def write_report(out: Path) -> tuple[Path, Path]:
     plt.close(fig)
     os.replace(tmp_png, png)
 
-    lines = [f"# Kitchen benchmark (microwave, kettle, bottom burner, light switch)", "",
+    lines = ["# Kitchen benchmark (microwave, kettle, bottom burner, light switch)", "",
              f"From `{csv_path.name}` ({len(rows)} evaluations). `return`: mean over seeds of each seed's mean "
              "undiscounted return; steps to a return: first evaluation whose seed-mean reaches it ('> N': not "
              "within the N env steps run, a lower bound). Training time excludes evaluations and offline stages.", "",
@@ -560,7 +591,8 @@ def main(argv: list[str] | None = None) -> int:
         png, md = write_report(Path(args.out))
         print(f"wrote {png} and {md}")
         return 0
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
     parser.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
     parser.add_argument("--env-steps", type=int, default=300_000, help="env-step budget of every method")

@@ -2,6 +2,8 @@
 
 import gymnasium as gym
 
+from sb3_extract.envs.libero_env import register_libero_envs
+from sb3_extract.envs.robosuite_env import register_robosuite_envs
 from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 from sb3_extract.skill_model import SkillModel, SkillModelConfig
@@ -21,6 +23,8 @@ def _register_envs() -> None:
             max_episode_steps=280,
             kwargs={"max_episode_steps": None},
         )
+    register_robosuite_envs()
+    register_libero_envs()
 
 
 _register_envs()

@@ -84,18 +84,18 @@ def dataset_stage(out: Path, config: DemoConfig, console: Any) -> Path:
 
 def extract_stage(out: Path, dataset: Any, config: DemoConfig, console: Any) -> Any:
     """Embed, cluster and segment the dataset into ``out/extract`` (reused when present)."""
-    from sb3_extract.offline.cluster import ClusterConfig, extract_skills
-    from sb3_extract.offline.embed import embed_dataset, make_embedder
-    from sb3_extract.offline.extraction_io import load_extraction, save_extraction
+    from sb3_extract.commands.extract import ExtractOptions, extract_to_folder
+    from sb3_extract.offline.cluster import ClusterConfig
+    from sb3_extract.offline.extraction_io import load_extraction
 
     folder = out / "extract"
     if (folder / "extraction.json").exists():
         console.print(f"reusing extraction {folder}")
         return load_extraction(folder)[0]
-    embedder = make_embedder(config.embedder)
-    embeddings = embed_dataset(dataset, embedder, cache_dir=out / "cache", progress=True)
-    result = extract_skills(embeddings, ClusterConfig(n_skills=config.n_skills, seed=config.seed))
-    save_extraction(result, folder, {"dataset": str(out / "data"), "embedder": {"name": config.embedder}})
+    options = ExtractOptions(out=str(folder), dataset=str((out / "data").resolve()), embedder=config.embedder,
+                             cache_dir=str(out / "cache"))
+    result, _ = extract_to_folder(options, ClusterConfig(n_skills=config.n_skills, seed=config.seed), dataset=dataset,
+                                  spec=options.dataset)
     return result
 
 

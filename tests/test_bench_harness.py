@@ -93,7 +93,7 @@ def test_sweep_report_and_resume(tmp_path):
     assert [int(r["env_steps"]) for r in sac] == [0, 40, 80, 120]
     assert float(sac[-1]["train_wall_s"]) >= float(sac[-2]["train_wall_s"])  # cumulative over the two sessions
 
-    log = _run("report", "--out", str(out))
+    harness.write_report(out)  # in process (`run.py report` is the same call): saves one interpreter start
     assert (out / "kitchen.png").stat().st_size > 10_000
     table = (out / "kitchen.md").read_text()
     for method in ("extract", "spirl", "sac", "bc_sac"):
@@ -153,3 +153,16 @@ def test_arguments_are_checked(tmp_path):
         harness.load_config(tmp_path / "missing.yaml")
     with pytest.raises(FileNotFoundError, match="No results"):
         harness.write_report(tmp_path)
+
+
+def test_a_run_in_progress_is_not_started_twice(tmp_path):
+    import fcntl
+
+    run_dir = tmp_path / "runs" / "sac" / "seed0"
+    run_dir.mkdir(parents=True)
+    task = {"method": "sac", "seed": 0, "config": {"sac": {}, "env": {}}, "csv": str(tmp_path / "kitchen.csv"),
+            "run_dir": str(run_dir), "budget": 100, "eval_every": 50, "dataset": "d", "library": None}
+    with open(run_dir / ".lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        assert harness.run_one(task).endswith("is running in another process: skipped here")
+    assert not (tmp_path / "kitchen.csv").exists() and not (run_dir / "state.json").exists()

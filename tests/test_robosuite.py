@@ -139,6 +139,12 @@ def test_demos_load_and_match_the_env(demo_file, pixel_env):
         for t in range(5):
             obs, *_ = pixel_env.step(traj.actions[t])
         np.testing.assert_allclose(obs["state"], traj.observations[5], atol=1e-5)
+        # recorded simulator states re-create the scene (sensors are sampled within the control period: ~1e-3)
+        obs = pixel_env.set_sim_state(traj.states[10])
+        np.testing.assert_allclose(obs["state"], traj.observations[10], atol=5e-3)
+        assert np.abs(obs["image"][3:].transpose(1, 2, 0).astype(float) - traj.images[10]).mean() < 3
+        with pytest.raises(ValueError, match="Simulator state has shape"):
+            pixel_env.set_sim_state(traj.states[10][:-1])
         with h5py.File(path) as file:
             raw_frame = file["data/demo_0/obs"][IMAGE_KEY][0]
             assert json.loads(file["data"].attrs["problem_info"])["language_instruction"] == "lift the red cube"

@@ -183,12 +183,12 @@ def test_module_entry_point(tmp_path):
 @pytest.mark.slow  # ~15 s: two short optuna trials
 def test_optimize(kitchen_library, tmp_path, capsys):
     """Trials are evaluated (finite value) although rl-zoo3 computes their evaluation interval in env steps."""
-    pytest.importorskip("pandas")  # rl-zoo3 writes the study report with pandas
+    pandas = pytest.importorskip("pandas")  # rl-zoo3 writes the study report with pandas
     conf = write_config(tmp_path / "prior_sac.yml", kitchen_library)
     rc = zoo.main(["optimize", "--env", ENV_ID, "-conf", str(conf), "-n", "300", "--n-evaluations", "1", "--n-trials", "2",
                    "--n-startup-trials", "1", "--eval-episodes", "1", "-f", str(tmp_path / "logs"), "--no-optim-plots",
                    "--seed", "1", "--num-threads", "1"])
     assert rc == 0
-    out = capsys.readouterr().out
-    assert out.count("finished with value: 0.0") == 2 and "-inf" not in out
-    assert list((tmp_path / "logs" / "prior_sac").glob("report_*.csv"))
+    (report,) = (tmp_path / "logs" / "prior_sac").glob("report_*.csv")
+    values = pandas.read_csv(report)["value"].to_numpy()
+    assert len(values) == 2 and np.isfinite(values).all()  # counted in decisions, no trial would be evaluated (-inf)

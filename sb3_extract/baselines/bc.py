@@ -11,9 +11,13 @@ action space ``[-1, 1]``, mapped to the env's bounds by ``policy.unscale_action`
 * the standard deviation (``fit_log_std=True``), by the Gaussian NLL of the pre-squash target
   ``u = atanh(clip(a, -1 + eps, 1 - eps))`` around the *detached* mean
 
-  .. math::  L_\\sigma = E \\sum_j \\left[ \\tfrac12 \\left(\\frac{u_j - \\bar\\mu_j(s)}{\\sigma_j(s)}\\right)^2 + \\log\\sigma_j(s) \\right]
+  .. math::
 
-  on detached features (only the log-std head moves), i.e. ``sigma`` learns the spread of the demonstrations around the cloned mean (instead of SAC's initial
+      L_\\sigma = E \\sum_j \\left[ \\tfrac12 \\left(\\frac{u_j - \\bar\\mu_j(s)}{\\sigma_j(s)}\\right)^2
+                  + \\log\\sigma_j(s) \\right]
+
+  on detached features (only the log-std head moves), i.e. ``sigma`` learns the spread of the demonstrations
+  around the cloned mean (instead of SAC's initial
   ``sigma ~ 1``, which would start fine-tuning from a near-uniform policy).
 
 The critics are left as initialised and the SAC optimisers are not touched; :func:`make_bc_sac` then returns a SAC
@@ -83,7 +87,9 @@ def dataset_pairs(dataset: Any) -> tuple[np.ndarray, np.ndarray]:
     return observations, actions
 
 
-def behaviour_clone_sac(model: Any, observations: np.ndarray, actions: np.ndarray, config: BCConfig | None = None) -> dict[str, float]:
+def behaviour_clone_sac(
+    model: Any, observations: np.ndarray, actions: np.ndarray, config: BCConfig | None = None
+) -> dict[str, float]:
     """
     Fit ``model``'s actor to the pairs in place (see the module docstring for the two losses).
 
@@ -105,10 +111,13 @@ def behaviour_clone_sac(model: Any, observations: np.ndarray, actions: np.ndarra
     actions = np.asarray(actions, dtype=np.float32)
     if observations.shape[1:] != obs_shape or actions.ndim != 2 or actions.shape[1] != act_dim:
         raise ValueError(
-            f"Pairs have shapes {observations.shape} and {actions.shape}; the model expects (N, *{obs_shape}) and (N, {act_dim})"
+            f"Pairs have shapes {observations.shape} and {actions.shape}; "
+            f"the model expects (N, *{obs_shape}) and (N, {act_dim})"
         )
     if len(observations) != len(actions) or len(observations) == 0:
-        raise ValueError(f"Need as many observations as actions (and at least one), got {len(observations)} and {len(actions)}")
+        raise ValueError(
+            f"Need as many observations as actions (and at least one), got {len(observations)} and {len(actions)}"
+        )
     device = policy.device
     obs_t = th.as_tensor(observations, device=device)
     target = th.as_tensor(np.clip(policy.scale_action(actions), -1.0, 1.0), device=device)
@@ -148,7 +157,9 @@ def behaviour_clone_sac(model: Any, observations: np.ndarray, actions: np.ndarra
     return {"mean_mse_before": before, "mean_mse": full_mse(), "std_nll": nll, "steps": float(steps)}
 
 
-def make_bc_sac(env: Any, observations: np.ndarray, actions: np.ndarray, bc_config: BCConfig | None = None, **sac_kwargs: Any) -> tuple[Any, dict[str, float]]:
+def make_bc_sac(
+    env: Any, observations: np.ndarray, actions: np.ndarray, bc_config: BCConfig | None = None, **sac_kwargs: Any
+) -> tuple[Any, dict[str, float]]:
     """
     An SB3 ``SAC("MlpPolicy", env, **sac_kwargs)`` whose actor is behaviour-cloned on the pairs.
 

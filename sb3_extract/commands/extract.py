@@ -51,17 +51,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    options, cluster_config = resolve(args, [ExtractOptions, ClusterConfig], load_yaml_config(args.config))
+    result, n_kept = extract_to_folder(options, cluster_config)
+    stats = result.stats
+    print(
+        f"Extracted {stats['n_segments']} segments of {cluster_config.n_skills} skills from {n_kept} trajectories "
+        f"({stats['n_frames']} frames); segments per skill {stats['segments_per_skill']}, "
+        f"silhouette {stats['silhouette']}. Wrote {options.out}"
+    )
+    return 0
+
+
+def extract_to_folder(
+    options: ExtractOptions, cluster_config: ClusterConfig, dataset: Any = None, spec: str | None = None
+) -> tuple[Any, int]:
+    """Embed, cluster and segment a dataset and write the extraction folder ``options.out``.
+
+    :param dataset: an already loaded dataset (default: load ``options.dataset``)
+    :param spec: how ``dataset`` was specified (recorded in the metadata so that later stages can reopen it)
+    :return: the :class:`~sb3_extract.offline.cluster.ExtractionResult` and the number of trajectories kept
+    """
     from sb3_extract.offline.cluster import extract_skills
     from sb3_extract.offline.datasets import validate
     from sb3_extract.offline.embed import embed_dataset, make_embedder
     from sb3_extract.offline.extraction_io import save_extraction
 
-    options, cluster_config = resolve(args, [ExtractOptions, ClusterConfig], load_yaml_config(args.config))
     out = Path(options.out).expanduser()
     if out.exists() and not options.overwrite:  # fail before any expensive step
         raise ValueError(f"Output folder {out} already exists: pass --overwrite or choose another folder.")
     embedder = make_embedder(options.embedder, **options.embedder_kwargs)
-    dataset, spec = open_dataset(options.dataset, options.dataset_kwargs)
+    if dataset is None:
+        dataset, spec = open_dataset(options.dataset, options.dataset_kwargs)
     kept = validate(dataset, min_length=cluster_config.smoothing_window, on_bad=options.on_bad)
     kept_ids = {id(t) for t in kept}
     kept_indices = [i for i, t in enumerate(dataset) if id(t) in kept_ids]
@@ -71,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     config_fn = getattr(embedder, "config", None)
     embedder_config = config_fn() if callable(config_fn) else {}
     metadata = {
-        "dataset": {"spec": spec, "kwargs": options.dataset_kwargs, "metadata": dataset.metadata()},
+        "dataset": {"spec": spec or options.dataset, "kwargs": options.dataset_kwargs, "metadata": dataset.metadata()},
         "kept_trajectories": kept_indices,
         "embedder": {
             "name": options.embedder,
@@ -83,10 +103,4 @@ def run(args: argparse.Namespace) -> int:
         "options": {k: v for k, v in vars(options).items()},
     }
     save_extraction(result, out, metadata, overwrite=options.overwrite)
-    stats = result.stats
-    print(
-        f"Extracted {stats['n_segments']} segments of {cluster_config.n_skills} skills from {len(kept)} trajectories "
-        f"({stats['n_frames']} frames); segments per skill {stats['segments_per_skill']}, "
-        f"silhouette {stats['silhouette']}. Wrote {out}"
-    )
-    return 0
+    return result, len(kept)

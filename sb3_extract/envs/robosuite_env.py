@@ -299,7 +299,9 @@ class RobosuiteEnv(gym.Env):
     def set_sim_state(self, state: np.ndarray) -> Any:
         """
         Restore a state from :meth:`get_sim_state` (e.g. a dataset's ``states[t]``) and re-read every observable.
-        The frame stack is refilled with the frame of this state alone, as at a reset.
+        An episode starts from it: the frame stack holds this state's frame alone and the step count restarts, as
+        after a reset. Observables match the recorded ones to about 1e-3 (robosuite samples its sensors during the
+        control period, not at its end), frames to about 1/255 on average.
 
         :return: the observation in this state
         :raises ValueError: if the vector has the wrong size for this task
@@ -316,6 +318,8 @@ class RobosuiteEnv(gym.Env):
             frame = self._frame(self._raw)
             self._frames.clear()
             self._frames.extend([frame] * self.frame_stack)
+        self._steps = 0
+        self._needs_reset = False
         return self._observation()
 
     # ------------------------------------------------------------------ gym API

@@ -615,6 +615,9 @@ def load_hdf5(
         env_id=data.attrs.get("env") if isinstance(data.attrs.get("env"), str) else None,
         source=str(path),
         extra={"format": "hdf5", "obs_keys": chosen_keys or [], "image_key": image_key, "flip_images": flip_images},
+        # optional attributes written by sb3_extract.envs.robosuite_data (robomimic files do not carry them)
+        action_low=data.attrs.get("action_low"),
+        action_high=data.attrs.get("action_high"),
     )
     if images_in_use := any(t.images is not None for t in trajectories):
         dataset._closers.append(file)

@@ -113,8 +113,10 @@ class KitchenExpert:
             return True
         if self._phase_steps < wp.min_steps:
             return False
+        if wp.until is not None:
+            return bool(wp.until(self.env.data))
         if wp.joint_target is not None:
-            return float(np.max(np.abs(self.env.data.qpos[:7] - wp.joint_target))) < wp.tol
+            return float(np.max(np.abs(self.env.data.qpos[:7] - self._joint_target(wp)))) < wp.tol
         if wp.until is not None:
             return bool(wp.until(self.env.data))
         err_p, err_r = self.controller.pose_error(pos, rot)
@@ -158,7 +160,7 @@ class KitchenExpert:
             break
         self._phase_steps += 1
         if wp.joint_target is not None:
-            action = self.controller.joint_action(self.env.state_observation, wp.joint_target, wp.gripper)
+            action = self.controller.joint_action(self.env.state_observation, self._joint_target(wp), wp.gripper)
             return self._noisy(action, wp.noise_scale)
         speed = wp.speed
         if wp.ramp > 0:
@@ -176,6 +178,10 @@ class KitchenExpert:
             rest_qpos=wp.rest,
         )
         return self._noisy(action, wp.noise_scale)
+
+    def _joint_target(self, wp: Waypoint) -> np.ndarray:
+        target = wp.joint_target
+        return np.asarray(target(self.env.data) if callable(target) else target)
 
     def _noisy(self, action: np.ndarray, scale: float = 1.0) -> np.ndarray:
         if self.action_noise > 0 and scale > 0:

@@ -17,11 +17,13 @@ from typing import Any, Callable, Optional
 import mujoco
 import numpy as np
 
-from sb3_extract.envs.experts.controller import gripper_rotation, rot_z
+from sb3_extract.envs.experts.controller import gripper_rotation, rot_y, rot_z
 
 GRASP_DEPTH = 0.025
 KNOB_DEPTH = 0.036
 KNOB_LEAD = 0.35
+#: the knobs are grasped pointing slightly down (bottom) or level (top), which keeps joint 6 off its limit
+KNOB_PITCH = {"knob2_site": float(__import__("os").environ.get("KB", -0.2)), "knob4_site": float(__import__("os").environ.get("KP", 0.0))}
 KETTLE_POSTURE_GAIN = 0.2
 #: pre-grasp stand-off along the approach axis (m)
 STANDOFF = 0.12
@@ -46,7 +48,8 @@ class Waypoint:
     :param posture: null-space posture gain for this phase (``None``: the controller's)
     :param rest: null-space rest posture (7 joint angles) for this phase (``None``: the controller's)
     :param noise_scale: scale of the expert's action noise in this phase (small where the clearance is small)
-    :param joint_target: if given, the phase moves the arm in joint space to these 7 angles (``pose`` is ignored)
+    :param joint_target: if given, the phase moves the arm in joint space to these 7 angles, or to
+        ``joint_target(data)`` (``pose`` is ignored)
     :param ramp: accelerate over this many steps and slow down near the target (a carried kettle swings on its handle)
     """
 
@@ -62,7 +65,7 @@ class Waypoint:
     ramp: int = 0
     posture: Optional[float] = None
     rest: Optional[np.ndarray] = None
-    joint_target: Optional[np.ndarray] = None
+    joint_target: Optional[np.ndarray | Callable[[Any], np.ndarray]] = None
     noise_scale: float = 1.0
 
 
@@ -250,24 +253,37 @@ def plan_slide_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> li
 
 
 def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_site: int) -> list[Waypoint]:
-    """Grasp a burner knob's bar and turn it by rolling the wrist about the approach axis (knob angle to -0.9)."""
-    rot0 = gripper_rotation()
+    """
+    Grasp a burner knob's bar and turn it (knob angle towards -0.9) with joint 7 alone: its axis is the gripper's
+    approach axis, which points along the knob's axis, so the hand turns in place. (A Cartesian roll spreads the turn
+    over joints 5 and 6, and joint 6 sits near its limit in front of the knobs.)
+    """
+    angle0 = float(data.qpos[qadr])
+    # the bar turns with the knob: grasp it at its present angle (a retry after a partial turn)
+    rot0 = gripper_rotation(roll=-angle0, pitch=KNOB_PITCH[site])
     knob = _site(data, site)
     # the knob's base disc is 2 cm behind the site: hold the bar a little further out than other handles
     depth = KNOB_DEPTH
     plan = _approach(model, data, knob, rot0, p, gripper=1.0, depth=depth)
     plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5))
-    # the wrist (joint 7) runs out of range about -0.85; the goal is -0.88 and counts from -0.58
-    target = max(-0.75 * p.goal_scale, -0.84)
-    grasp_pos = knob - depth * rot0[:, 2] + p.offset
+    # the goal is -0.88 (bottom) / -0.92 (top) and counts from about 0.3 less
+    target = max(-0.8 * p.goal_scale, -0.95)
+    start: dict[str, np.ndarray] = {}
 
-    def turn(d: Any) -> tuple[np.ndarray, np.ndarray]:
-        # the knob's joint axis is world -y, so a negative knob angle is a positive roll about +y
+    def turn(d: Any) -> np.ndarray:
+        if "q" not in start:
+            start["q"] = d.qpos[:7].copy()
+        # a negative knob angle is a positive turn of joint 7 (the knob's axis is world -y, the approach axis +y)
         ahead = max(float(d.qpos[qadr]) - KNOB_LEAD, target)
-        return grasp_pos, gripper_rotation(roll=-ahead)
+        q = start["q"].copy()
+        q[6] += angle0 - ahead
+        return q
 
     plan.append(
-        Waypoint("turn", turn, gripper=0.0, speed=0.2, max_steps=40, until=lambda d: d.qpos[qadr] <= target + 0.03)
+        Waypoint(
+            "turn", plan[-1].pose, gripper=0.0, speed=0.0, max_steps=30, joint_target=turn,
+            until=lambda d: d.qpos[qadr] <= target + 0.03,
+        )
     )
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
     plan.append(_retreat(data, ee_site, rot0, 0.12, 0.4 * p.speed_scale))
@@ -352,7 +368,7 @@ PRE_POSTURES: dict[str, np.ndarray] = {
 #: joint 5 farther than this (rad) from the knob's stand-off posture means a flipped wrist
 WRIST_FLIP_THRESHOLD = 1.0
 #: posture gain while moving to a handle (``pre`` / ``approach``)
-APPROACH_POSTURE_GAIN = float(__import__("os").environ.get("APG", 0.3))
+APPROACH_POSTURE_GAIN = 0.3
 
 
 def _with_posture(task: str, plan: list[Waypoint], data: Any) -> list[Waypoint]:
