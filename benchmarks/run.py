@@ -545,9 +545,14 @@ def sweep(args: argparse.Namespace) -> int:
         raise ValueError("--eval-every and --eval-episodes must be positive")
     budgets = parse_budgets(args.env_steps, args.budget, methods)
     config = load_config(args.config)
+    import torch as th
+
+    th.set_num_threads(1)  # one core per process (the offline stages run here, the runs in --jobs workers)
     out = Path(args.out)
     cache = out / "cache"
     cache.mkdir(parents=True, exist_ok=True)
+    if not (cache / ".gitignore").exists():  # datasets, libraries and checkpoints are large: keep them out of git
+        (cache / ".gitignore").write_text("# built by benchmarks/run.py\n*\n")
     deadline = time.time() + 60 * args.time_limit_min if args.time_limit_min else 0.0
 
     # shared artifacts first, once, in this process

@@ -73,6 +73,7 @@ def test_sweep_report_and_resume(tmp_path):
     assert "behaviour cloning" in log
     # shared artifacts are cached once under the results folder
     cache = out / "cache"
+    assert (cache / ".gitignore").read_text().splitlines()[-1] == "*"
     assert len(list(cache.glob("dataset_e3_s0"))) == 1
     assert len(list(cache.glob("library_extract_*/final_library"))) == 1
     assert len(list(cache.glob("library_spirl_*/final_library"))) == 1

@@ -69,13 +69,15 @@ def test_bad_paths(tmp_path, tiny_dataset):
 
 
 def test_non_kitchen_dataset_is_rejected(tmp_path, monkeypatch):
-    import gymnasium as gym
     from minari.data_collector.episode_buffer import EpisodeBuffer
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     buffer = EpisodeBuffer(
-        observations=np.zeros((3, 4)), actions=np.zeros(2, dtype=np.int64), rewards=np.zeros(2),
-        terminations=np.array([False, True]), truncations=np.array([False, False]),
+        observations=np.zeros((3, 4)),
+        actions=np.zeros(2, dtype=np.int64),
+        rewards=np.zeros(2),
+        terminations=np.array([False, True]),
+        truncations=np.array([False, False]),
     )
     minari.create_dataset_from_buffers("test/cartpole-v0", [buffer], env="CartPole-v1")
     with pytest.raises(ValueError, match="not a Franka Kitchen"):

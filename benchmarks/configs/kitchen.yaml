@@ -18,7 +18,9 @@ extract:
   algo: {alpha_d: 0.1, alpha_z: 0.01, gradient_steps: 2, learning_starts: 2000, batch_size: 256, buffer_size: 50000}
 spirl:
   horizon: 10
-  pretrain: {epochs: 60, seed: 0, z_dim: 10, max_len: 10, use_progress: false}
+  # 12 epochs of ~8.5k H=10 chunks = about as many windows (~100k) and gradient steps (~800) as extract's 60 epochs
+  # of ~1.65k segments
+  pretrain: {epochs: 12, seed: 0, z_dim: 10, max_len: 10, use_progress: false}
   algo: {alpha_d: 0.0, alpha_z: auto, target_kl: 5.0, gradient_steps: 2, learning_starts: 2000, batch_size: 256, buffer_size: 50000}
 sac:
   algo: {buffer_size: 300000}

@@ -19,7 +19,8 @@ comes, it counts then (as in SPiRL's ordered kitchen).
 from __future__ import annotations
 
 import os
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose a backend (read at mujoco import)
 
@@ -158,11 +159,11 @@ class KitchenTaskEnv(gym.Env):
     def __init__(
         self,
         tasks: Sequence[str] = TARGET_TASKS,
-        max_episode_steps: Optional[int] = 280,
+        max_episode_steps: int | None = 280,
         obs_type: str = "state",
         robot_noise_ratio: float = 0.01,
         object_noise_ratio: float = 0.0005,
-        render_mode: Optional[str] = None,
+        render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
     ) -> None:
@@ -242,7 +243,7 @@ class KitchenTaskEnv(gym.Env):
         return newly
 
     # ------------------------------------------------------------------ gym API
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None) -> tuple[Any, dict[str, Any]]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         """
         Reset to the kitchen's fixed start (gymnasium-robotics does not randomise it; only the observation noise is
         seeded). ``options={"sim_state": vector}`` starts from a saved simulator state instead.
@@ -271,7 +272,7 @@ class KitchenTaskEnv(gym.Env):
         truncated = self.max_episode_steps is not None and self._steps >= self.max_episode_steps and not terminated
         return self._format_obs(self._last_state_obs), reward, terminated, truncated, self._info(newly)
 
-    def render(self) -> Optional[np.ndarray]:
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
         return self.kitchen.render()
@@ -319,7 +320,7 @@ class KitchenTaskEnv(gym.Env):
 
 def make_kitchen_env(
     tasks: Sequence[str] = TARGET_TASKS,
-    max_episode_steps: Optional[int] = 280,
+    max_episode_steps: int | None = 280,
     pixels: bool = False,
     image_size: int = 64,
     frame_stack: int = 1,

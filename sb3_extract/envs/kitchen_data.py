@@ -31,8 +31,9 @@ import os
 import shutil
 import time
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Optional, Sequence, Union
+from typing import Any, Union
 
 import numpy as np
 
@@ -63,7 +64,7 @@ DATASET_ORDERS: tuple[tuple[str, ...], ...] = (
     ("bottom burner", "light switch", "slide cabinet", "hinge cabinet"),
 )
 
-PathLike = Union[str, os.PathLike]
+PathLike = Union[str, "os.PathLike[str]"]
 
 
 def check_orders(orders: Sequence[Sequence[str]], target: Sequence[str] = TARGET_TASKS) -> None:
@@ -82,7 +83,7 @@ def check_orders(orders: Sequence[Sequence[str]], target: Sequence[str] = TARGET
         if tuple(order) == tuple(target):
             raise ValueError(f"The dataset must not contain the target order {list(target)}")
     pairs = {(o[i], o[i + 1]) for o in orders for i in range(len(o) - 1)}
-    missing = [(a, b) for a, b in zip(target, target[1:]) if (a, b) not in pairs]
+    missing = [(a, b) for a, b in zip(target, target[1:], strict=False) if (a, b) not in pairs]
     if missing:
         raise ValueError(f"Consecutive target pairs {missing} appear in no dataset order: the target cannot be recombined")
 
@@ -113,7 +114,7 @@ def _episode_env(max_steps: int) -> KitchenTaskEnv:
     return env
 
 
-def _info(env: KitchenTaskEnv, subtask: Optional[str], completed: int, n_tasks: int) -> dict[str, Any]:
+def _info(env: KitchenTaskEnv, subtask: str | None, completed: int, n_tasks: int) -> dict[str, Any]:
     return {
         "sim_state": env.get_sim_state(),
         "tasks_completed": int(completed),
@@ -197,7 +198,12 @@ def _resolve_target(out: PathLike) -> tuple[Path, str]:
 def _looks_like_id(text: str) -> bool:
     # "namespace/name-v0": relative, two or fewer parts, ends with a version
     parts = text.split("/")
-    return not text.startswith(("/", "~", ".")) and len(parts) <= 3 and "-v" in parts[-1] and parts[-1].rsplit("-v", 1)[1].isdigit()
+    return (
+        not text.startswith(("/", "~", "."))
+        and len(parts) <= 3
+        and "-v" in parts[-1]
+        and parts[-1].rsplit("-v", 1)[1].isdigit()
+    )
 
 
 def _create(
@@ -376,7 +382,7 @@ def compress_hdf5(path: PathLike, level: int = 4) -> None:
     os.replace(tmp, path)
 
 
-def load_kitchen_dataset(path_or_id: Optional[PathLike] = None) -> Any:
+def load_kitchen_dataset(path_or_id: PathLike | None = None) -> Any:
     """
     Open a kitchen Minari dataset: a folder written by :func:`generate_kitchen_dataset` (or any local Minari dataset
     folder, the one holding ``data/``), or a Minari id such as ``D4RL/kitchen/mixed-v2`` from
@@ -425,7 +431,7 @@ def check_kitchen_dataset(dataset: Any, where: str = "dataset") -> None:
         raise ValueError(f"{where} has actions of shape {dataset.action_space.shape}, expected the kitchen's (9,)")
 
 
-def main(argv: Optional[Sequence[str]] = None) -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Generate the scripted Franka Kitchen Minari dataset")
     parser.add_argument("--episodes", type=int, default=DEFAULT_EPISODES)
     parser.add_argument("--out", type=str, default=str(default_dataset_path()), help="folder or Minari dataset id")

@@ -19,7 +19,8 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose a backend
 
 from collections import deque  # noqa: E402
-from typing import Any, Optional, Sequence  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from typing import Any
 
 import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
@@ -47,7 +48,7 @@ def cheap_render_settings(model: Any, width: int, height: int) -> None:
     model.vis.global_.offheight = int(height)
 
 
-def make_camera(camera: Optional[dict[str, Any]] = None) -> Any:
+def make_camera(camera: dict[str, Any] | None = None) -> Any:
     """
     :param camera: free-camera parameters (``distance``, ``azimuth``, ``elevation``, ``lookat``); default
         :data:`DEFAULT_CAMERA`
@@ -76,7 +77,7 @@ class KitchenRenderer:
     :param camera: free-camera parameters
     """
 
-    def __init__(self, model: Any, width: int = 64, height: int = 64, camera: Optional[dict[str, Any]] = None) -> None:
+    def __init__(self, model: Any, width: int = 64, height: int = 64, camera: dict[str, Any] | None = None) -> None:
         if width <= 0 or height <= 0:
             raise ValueError(f"Image size must be positive, got {width}x{height}")
         self.model = model
@@ -119,7 +120,7 @@ class KitchenPixelObservation(gym.ObservationWrapper):
         height: int = 64,
         frame_stack: int = 1,
         keep_state: bool = False,
-        camera: Optional[dict[str, Any]] = None,
+        camera: dict[str, Any] | None = None,
     ) -> None:
         super().__init__(env)
         if frame_stack < 1:
@@ -138,7 +139,7 @@ class KitchenPixelObservation(gym.ObservationWrapper):
         self._frames: deque[np.ndarray] = deque(maxlen=self.frame_stack)
 
     def _frame(self) -> np.ndarray:
-        return np.transpose(self.renderer.render(self.env.unwrapped.data), (2, 0, 1))
+        return np.transpose(self.renderer.render(self.env.unwrapped.data), (2, 0, 1))  # type: ignore[attr-defined]
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -167,7 +168,7 @@ def render_states(
     states: Sequence[np.ndarray] | np.ndarray,
     width: int = 64,
     height: int = 64,
-    camera: Optional[dict[str, Any]] = None,
+    camera: dict[str, Any] | None = None,
     model: Any = None,
 ) -> np.ndarray:
     """

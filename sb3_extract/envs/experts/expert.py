@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +23,9 @@ def _kitchen_env(env: Any) -> KitchenTaskEnv:
     return base
 
 
-def perturb_start(env: Any, rng: np.random.Generator, arm: float = ARM_PERTURBATION, kettle: float = KETTLE_PERTURBATION) -> Any:
+def perturb_start(
+    env: Any, rng: np.random.Generator, arm: float = ARM_PERTURBATION, kettle: float = KETTLE_PERTURBATION
+) -> Any:
     """
     Perturb the kitchen's (otherwise fixed) start: arm joints by ``U(-arm, arm)`` rad, the kettle's xy by
     ``U(-kettle, kettle)`` m, velocities zeroed. Call right after ``reset``.
@@ -65,7 +68,7 @@ class KitchenExpert:
         self,
         env: Any,
         tasks: Sequence[str],
-        rng: Optional[np.random.Generator] = None,
+        rng: np.random.Generator | None = None,
         variation: float = 1.0,
         action_noise: float = 0.0,
         retries: int = 2,
@@ -91,7 +94,7 @@ class KitchenExpert:
         self.finished = False
 
     @property
-    def current_task(self) -> Optional[str]:
+    def current_task(self) -> str | None:
         """The subtask being worked on (``None`` when all are done)."""
         return None if self.task_index >= len(self.tasks) else self.tasks[self.task_index]
 
@@ -129,7 +132,7 @@ class KitchenExpert:
         if self.task_index >= len(self.tasks):
             self.finished = True
 
-    def act(self, observation: Optional[np.ndarray] = None) -> np.ndarray:
+    def act(self, observation: np.ndarray | None = None) -> np.ndarray:
         """
         The next action.
 
@@ -228,5 +231,5 @@ def run_expert(
         if expert.finished or terminated or truncated:
             break
     done = [t for t in tasks if t in first_done]
-    in_order = all(first_done[a] <= first_done[b] for a, b in zip(done, done[1:]))
+    in_order = all(first_done[a] <= first_done[b] for a, b in zip(done, done[1:], strict=False))
     return {"return": total, "steps": steps, "done": done, "success": len(done) == len(tasks) and in_order}

@@ -11,22 +11,25 @@ site, so a bar grasped ``GRASP_DEPTH`` ahead of the site sits between the pads.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from sb3_extract.envs.experts.controller import gripper_rotation, rot_y, rot_z
+from sb3_extract.envs.experts.controller import gripper_rotation, rot_z
 
 GRASP_DEPTH = 0.025
 KNOB_DEPTH = 0.036
-KNOB_LEAD = 0.35
-#: the knobs are grasped pointing slightly down (bottom) or level (top), which keeps joint 6 off its limit
-KNOB_PITCH = {"knob2_site": float(__import__("os").environ.get("KB", -0.2)), "knob4_site": float(__import__("os").environ.get("KP", 0.0))}
+KNOB_LEAD = 0.6
+#: tilt (rad, + up) of the gripper when grasping each knob; level worked best for both (tried -0.2..0.1)
+KNOB_PITCH = {"knob2_site": 0.0, "knob4_site": 0.0}
 KETTLE_POSTURE_GAIN = 0.2
 #: pre-grasp stand-off along the approach axis (m)
 STANDOFF = 0.12
+#: how close (m) the hand must be to the grasp point before the fingers close (an off-centre bar slips)
+APPROACH_TOL = 0.007
 
 PoseFn = Callable[[Any], tuple[np.ndarray, np.ndarray]]
 
@@ -60,12 +63,12 @@ class Waypoint:
     tol: float = 0.01
     max_steps: int = 40
     min_steps: int = 0
-    until: Optional[Callable[[Any], bool]] = None
+    until: Callable[[Any], bool] | None = None
     angular_speed: float = 1.5
     ramp: int = 0
-    posture: Optional[float] = None
-    rest: Optional[np.ndarray] = None
-    joint_target: Optional[np.ndarray | Callable[[Any], np.ndarray]] = None
+    posture: float | None = None
+    rest: np.ndarray | None = None
+    joint_target: np.ndarray | Callable[[Any], np.ndarray] | None = None
     noise_scale: float = 1.0
 
 
@@ -79,7 +82,7 @@ class PlanParams:
     standoff: float = STANDOFF
 
     @classmethod
-    def sample(cls, rng: np.random.Generator, scale: float = 1.0) -> "PlanParams":
+    def sample(cls, rng: np.random.Generator, scale: float = 1.0) -> PlanParams:
         """
         :param rng: random generator
         :param scale: 0 for the nominal plan, 1 for the dataset's variation
@@ -128,7 +131,13 @@ def _approach(
         # the stand-off point is only a via point: loose tolerance
         Waypoint("pre", _fixed(pre, rot), gripper=gripper, speed=0.8 * s, tol=pre_tol, max_steps=45, angular_speed=2.5 * s),
         Waypoint(
-            "approach", _fixed(grasp, rot), gripper=gripper, speed=approach_speed * s, tol=0.007, max_steps=30, noise_scale=0.2 if precise else 1.0
+            "approach",
+            _fixed(grasp, rot),
+            gripper=gripper,
+            speed=approach_speed * s,
+            tol=APPROACH_TOL,
+            max_steps=30,
+            noise_scale=0.2 if precise else 1.0,
         ),
     ]
 
@@ -172,6 +181,8 @@ def _door_plan(
     """
     angle0 = float(data.qpos[qadr])
     rot0 = gripper_rotation(yaw=yaw0 + yaw_gain * angle0, pitch=pitch)
+    # no jitter across the fingers: a bar held off-centre pushes one finger open and slips as the wrist turns
+    p = PlanParams(p.offset * np.array([0.0, 1.0, 1.0]), p.speed_scale, p.goal_scale, p.standoff)
     handle0 = _site(data, site)
     # the fingers straddle the bar 1 cm off-centre, away from the door, so the inner pad clears the door face
     shift0 = rot_z(angle0) @ (0.01 * np.asarray(outward, dtype=np.float64))
@@ -227,7 +238,18 @@ def plan_hinge_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> li
     # the hand keeps pointing at the cabinet while the door turns about the grasped bar (turning with it runs into
     # joint 1's speed limit)
     return _door_plan(
-        model, data, p, "hinge_site2", "right_hinge_cabinet", 21, 1.0, 1.4, ee_site, yaw0=0.0, outward=np.zeros(3), yaw_gain=0.0
+        model,
+        data,
+        p,
+        "hinge_site2",
+        "right_hinge_cabinet",
+        21,
+        1.0,
+        1.4,
+        ee_site,
+        yaw0=0.0,
+        outward=np.zeros(3),
+        yaw_gain=0.0,
     )
 
 
@@ -245,7 +267,9 @@ def plan_slide_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> li
         return handle - GRASP_DEPTH * rot[:, 2] + p.offset, rot
 
     plan.append(
-        Waypoint("pull", pull, gripper=0.0, speed=0.3 * p.speed_scale, max_steps=50, until=lambda d: d.qpos[19] >= target - 0.02)
+        Waypoint(
+            "pull", pull, gripper=0.0, speed=0.3 * p.speed_scale, max_steps=50, until=lambda d: d.qpos[19] >= target - 0.02
+        )
     )
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
     plan.append(_retreat(data, ee_site, rot, 0.12, 0.4 * p.speed_scale))
@@ -281,7 +305,12 @@ def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_si
 
     plan.append(
         Waypoint(
-            "turn", plan[-1].pose, gripper=0.0, speed=0.0, max_steps=30, joint_target=turn,
+            "turn",
+            plan[-1].pose,
+            gripper=0.0,
+            speed=0.0,
+            max_steps=45,
+            joint_target=turn,
             until=lambda d: d.qpos[qadr] <= target + 0.03,
         )
     )
@@ -311,12 +340,14 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
     return [
         Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.8 * s, tol=0.03, max_steps=45, angular_speed=2.5 * s),
         Waypoint("approach", _fixed(start, rot), gripper=0.0, speed=0.3 * s, tol=0.007, max_steps=25),
-        Waypoint("push", _fixed(end, rot), gripper=0.0, speed=0.3 * s, tol=0.01, max_steps=35, until=lambda d: d.qpos[17] <= -0.62),
+        Waypoint(
+            "push", _fixed(end, rot), gripper=0.0, speed=0.3 * s, tol=0.01, max_steps=35, until=lambda d: d.qpos[17] <= -0.62
+        ),
         _retreat(data, ee_site, rot, 0.12, 0.4 * s),
     ]
 
 
-def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optional[np.random.Generator] = None) -> list[Waypoint]:
+def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.random.Generator | None = None) -> list[Waypoint]:
     """
     Grasp the kettle's handle with the fingers vertical (wrist rolled by -90 degrees), lift it, carry it to the top left
     burner and put it down.
@@ -341,8 +372,17 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optiona
     s = p.speed_scale
     plan += [
         Waypoint("lift", _fixed(grasp + lift, rot), gripper=0.0, speed=0.3 * s, tol=0.015, max_steps=20),
-        Waypoint("carry", _fixed(goal_body + grip_offset + lift, rot), gripper=0.0, speed=0.4 * s, tol=0.015, max_steps=45, ramp=6),
-        Waypoint("place", _fixed(goal_body + grip_offset + np.array([0.0, 0.0, 0.005]), rot), gripper=0.0, speed=0.15, tol=0.008, max_steps=20),
+        Waypoint(
+            "carry", _fixed(goal_body + grip_offset + lift, rot), gripper=0.0, speed=0.4 * s, tol=0.015, max_steps=45, ramp=6
+        ),
+        Waypoint(
+            "place",
+            _fixed(goal_body + grip_offset + np.array([0.0, 0.0, 0.005]), rot),
+            gripper=0.0,
+            speed=0.15,
+            tol=0.008,
+            max_steps=20,
+        ),
         Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5),
         _retreat(data, ee_site, rot, 0.12, 0.4 * s, lift=0.03),
     ]
@@ -377,7 +417,15 @@ def _with_posture(task: str, plan: list[Waypoint], data: Any) -> list[Waypoint]:
     if task in PRE_POSTURES and abs(float(data.qpos[4]) - PRE_POSTURES[task][4]) > WRIST_FLIP_THRESHOLD:
         plan.insert(
             0,
-            Waypoint("unwind", plan[0].pose, gripper=plan[0].gripper, speed=0.0, tol=0.1, max_steps=30, joint_target=PRE_POSTURES[task]),
+            Waypoint(
+                "unwind",
+                plan[0].pose,
+                gripper=plan[0].gripper,
+                speed=0.0,
+                tol=0.1,
+                max_steps=30,
+                joint_target=PRE_POSTURES[task],
+            ),
         )
     for wp in plan:
         wp.rest = REST_POSTURES[task]
@@ -386,7 +434,9 @@ def _with_posture(task: str, plan: list[Waypoint], data: Any) -> list[Waypoint]:
     return plan
 
 
-def make_plan(task: str, model: Any, data: Any, p: PlanParams, ee_site: int, rng: Optional[np.random.Generator] = None) -> list[Waypoint]:
+def make_plan(
+    task: str, model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.random.Generator | None = None
+) -> list[Waypoint]:
     """
     The waypoint plan of one subtask from the current simulator state.
 
