@@ -37,8 +37,8 @@ class DemoConfig:
     """K, the number of skills (K-means clusters)."""
     embedder: str = "state"
     """Embedder of the extraction stage ('state' needs no weights; 'r3m' needs a checkpoint and rendered frames)."""
-    pretrain_epochs: int = 60
-    """Epochs of skill-model pretraining."""
+    pretrain_steps: int = 1000
+    """Gradient steps of skill-model pretraining (batches of 128 windows)."""
     rl_env_steps: int = 60_000
     """Environment steps of PriorSAC training."""
     n_envs: int = 1
@@ -55,7 +55,7 @@ class DemoConfig:
     """Processes for dataset generation."""
 
 
-FULL_DEMO = DemoConfig(episodes=600, pretrain_epochs=100, rl_env_steps=3_000_000, n_envs=2, gradient_steps=1,
+FULL_DEMO = DemoConfig(episodes=600, pretrain_steps=50_000, rl_env_steps=3_000_000, n_envs=2, gradient_steps=1,
                        learning_starts=10_000, eval_episodes=20)
 
 
@@ -110,7 +110,9 @@ def pretrain_stage(out: Path, dataset: Any, extraction: Any, config: DemoConfig,
         return SkillLibrary.load(final, device="cpu")
     run_dir = out / "pretrain"
     resume = run_dir.exists() and any((run_dir / "checkpoints").glob("*.pt")) and not force
-    pretrain_config = PretrainConfig(epochs=config.pretrain_epochs, seed=config.seed)
+    # a step budget (the demo's few hundred segments make an epoch only a couple of batches)
+    pretrain_config = PretrainConfig(epochs=1_000_000, max_steps=config.pretrain_steps, checkpoint_interval=50,
+                                     seed=config.seed)
     library = pretrain_library(dataset, extraction, pretrain_config, out_dir=run_dir, resume=resume,
                                embedder={"name": config.embedder}, action_low=-np.ones(9), action_high=np.ones(9))
     library.save(final)
@@ -190,7 +192,8 @@ def rl_stage(out: Path, library: Any, config: DemoConfig, console: Any) -> dict[
     save_freq = max(config.rl_env_steps // (10 * 20 * config.n_envs), 50)
     callback = CheckpointCallback(save_freq, str(folder / "checkpoints"), name_prefix="prior_sac", save_replay_buffer=True)
     if remaining > 0:
-        model.learn(remaining, callback=callback, progress_bar=True, reset_num_timesteps=not checkpoints, tb_log_name="PriorSAC")
+        model.learn(remaining, callback=callback, progress_bar=True, reset_num_timesteps=not checkpoints,
+                    tb_log_name="PriorSAC")
     model.save(folder / "prior_sac.tmp.zip")
     os.replace(folder / "prior_sac.tmp.zip", final)
     after = evaluate(model, eval_env, config.eval_episodes)
@@ -245,10 +248,7 @@ def run_demo(out: str | os.PathLike = DEFAULT_OUT, config: DemoConfig | None = N
     summary = {
         "config": dataclasses.asdict(config),
         "dataset": {"path": str(data_path), "episodes": len(dataset), "steps": int(sum(len(t) for t in dataset))},
-        "skills": {
-            str(k): {"segments": int((skills == k).sum()), "mean_length": float(lengths[skills == k].mean()) if (skills == k).any() else 0.0}
-            for k in range(config.n_skills)
-        },
+        "skills": {str(k): _skill_summary(lengths[skills == k]) for k in range(config.n_skills)},
         "return_before": rl["before"],
         "return_after": rl["after"],
         "env_steps": rl.get("env_steps", config.rl_env_steps),
@@ -259,6 +259,10 @@ def run_demo(out: str | os.PathLike = DEFAULT_OUT, config: DemoConfig | None = N
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     _print_summary(console, summary)
     return summary
+
+
+def _skill_summary(lengths: np.ndarray) -> dict[str, Any]:
+    return {"segments": int(len(lengths)), "mean_length": float(lengths.mean()) if len(lengths) else 0.0}
 
 
 def _print_summary(console: Any, summary: dict[str, Any]) -> None:

@@ -3,7 +3,8 @@
 For a segment of skill ``d`` with actions ``a_1..a_T`` starting in state ``s_1``:
 
 * argument encoder ``q(z | a_1..a_T, d)`` (LSTM), ``z`` in ``R^{z_dim}``;
-* autoregressive decoder ``p(a_t, l_t | z, d, a_{<t})`` (LSTM) predicting the action and the progress ``l_t = t / T``;
+* LSTM decoder ``p(a_t, l_t | z, d)`` predicting the action and the progress ``l_t = t / T`` (optionally
+  autoregressive, ``p(a_t, l_t | z, d, a_{<t})`` with teacher forcing);
 * skill prior ``p_d(d | s_1)`` (categorical) and argument prior ``p_z(z | s_1, d)`` (one diagonal Gaussian per skill).
 
 The loss (all terms masked so that padding never enters):
@@ -59,8 +60,9 @@ class SkillModelConfig:
     """Weight of the KL term of the VAE."""
     use_progress: bool = True
     """Predict the progress l_t = t / T and stop skills on it (False: fixed-length skills, as SPiRL)."""
-    autoregressive: bool = True
-    """Feed the previous action to the decoder (teacher forcing in training)."""
+    autoregressive: bool = False
+    """Feed the previous action to the decoder (teacher forcing in training). Off by default: decoding is open loop,
+    and a teacher-forced decoder drifts when it feeds on its own actions (see ``PretrainConfig.autoregressive``)."""
     cond_dim: int = 0
     """Size of an optional conditioning vector (e.g. a language embedding) given to encoder and decoder."""
     extra: dict[str, Any] = field(default_factory=dict)

@@ -65,8 +65,9 @@ def test_arg_prior_gets_no_gradient_into_the_encoder():
     assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.encoder.parameters())
 
 
-def test_rollout_matches_teacher_forcing_on_its_own_actions():
-    model = make_model()
+@pytest.mark.parametrize("autoregressive", [True, False])
+def test_rollout_matches_teacher_forcing_on_its_own_actions(autoregressive):
+    model = make_model(autoregressive=autoregressive)
     z, skill = th.randn(2, 2), th.tensor([0, 2])
     actions, progress = model.decode(z, skill)
     assert actions.shape == (2, 6, 2) and progress.shape == (2, 6)

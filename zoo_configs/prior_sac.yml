@@ -5,7 +5,8 @@
 #   python -m sb3_extract.zoo enjoy --env sb3_extract/KitchenMKBL-v0 -f logs --no-render
 #
 # n_timesteps counts ENVIRONMENT steps (the sum of the executed skills' lengths), as in the paper's plots;
-# buffer_size, learning_starts, train_freq, gradient_steps and --eval-freq count skill decisions.
+# learning_starts and --eval-freq count environment steps too; buffer_size, train_freq and gradient_steps count
+# skill decisions.
 # rl-zoo3 builds each env as SkillEnvWrapper(Monitor(gym.make(env_id))): Monitor sees the low-level steps, so
 # the logged episode returns and lengths are in environment steps. `enjoy` rebuilds the same wrapped env from the
 # run's saved config.yml, so the library path below must still point at the library (relative paths are read
@@ -24,7 +25,7 @@ sb3_extract/KitchenMKBL-v0:
   learning_rate: !!float 3e-4
   buffer_size: 50000                # decisions
   batch_size: 256
-  learning_starts: 1000             # decisions
+  learning_starts: 1000             # environment steps (PriorSAC counts env steps)
   train_freq: 1
   gradient_steps: 1
   tau: 0.005
