@@ -31,15 +31,15 @@ DEFAULT_OUT = "runs/demo"
 class DemoConfig:
     """Sizes of the demo's stages (defaults: about 10 minutes on a 2-core CPU; ``FULL_DEMO``: the paper's sizes)."""
 
-    episodes: int = 60
+    episodes: int = 100
     """Scripted episodes to generate (kitchen-mixed has 621)."""
     n_skills: int = 8
     """K, the number of skills (K-means clusters)."""
     embedder: str = "state"
     """Embedder of the extraction stage ('state' needs no weights; 'r3m' needs a checkpoint and rendered frames)."""
-    pretrain_steps: int = 1000
+    pretrain_steps: int = 800
     """Gradient steps of skill-model pretraining (batches of 128 windows)."""
-    rl_env_steps: int = 60_000
+    rl_env_steps: int = 50_000
     """Environment steps of PriorSAC training."""
     n_envs: int = 1
     """Parallel training envs (SubprocVecEnv when > 1)."""
@@ -213,7 +213,9 @@ def run_demo(out: str | os.PathLike = DEFAULT_OUT, config: DemoConfig | None = N
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("MUJOCO_GL", "egl")
-    th.set_num_threads(max(1, (os.cpu_count() or 2) // max(1, config.n_envs)))
+    # one torch thread: the updates overlap with the simulator (PriorSAC's overlap_updates) and LSTM training
+    # measured slower with 2 threads on a 2-core machine
+    th.set_num_threads(1)
     console = _console()
     timings: dict[str, float] = {}
 

@@ -60,9 +60,8 @@ class SkillModelConfig:
     """Weight of the KL term of the VAE."""
     use_progress: bool = True
     """Predict the progress l_t = t / T and stop skills on it (False: fixed-length skills, as SPiRL)."""
-    autoregressive: bool = False
-    """Feed the previous action to the decoder (teacher forcing in training). Off by default: decoding is open loop,
-    and a teacher-forced decoder drifts when it feeds on its own actions (see ``PretrainConfig.autoregressive``)."""
+    autoregressive: bool = True
+    """Feed the previous action to the decoder (teacher forcing in training; see ``PretrainConfig.autoregressive``)."""
     cond_dim: int = 0
     """Size of an optional conditioning vector (e.g. a language embedding) given to encoder and decoder."""
     extra: dict[str, Any] = field(default_factory=dict)

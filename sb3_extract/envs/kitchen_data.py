@@ -52,13 +52,15 @@ DEFAULT_DATASET_ID = "sb3_extract/kitchen-scripted-v0"
 MAX_EPISODE_STEPS = 450
 DEFAULT_EPISODES = 600
 
-#: four-subtask orders of the dataset (kitchen-mixed-like); see :func:`check_orders`
+#: four-subtask orders of the dataset (kitchen-mixed-like); see :func:`check_orders`. Orders ending slide > hinge after the
+#: kettle ran out of the 450 steps too often (52-70 % complete) and were left out; the hinge door comes last, after the
+#: slide cabinet, which its open door would block.
 DATASET_ORDERS: tuple[tuple[str, ...], ...] = (
     ("microwave", "kettle", "top burner", "light switch"),
     ("microwave", "kettle", "light switch", "slide cabinet"),
-    ("microwave", "kettle", "slide cabinet", "hinge cabinet"),
+    ("microwave", "kettle", "slide cabinet", "top burner"),
     ("kettle", "bottom burner", "top burner", "light switch"),
-    ("kettle", "bottom burner", "slide cabinet", "hinge cabinet"),
+    ("kettle", "bottom burner", "slide cabinet", "light switch"),
     ("microwave", "bottom burner", "light switch", "slide cabinet"),
     ("kettle", "top burner", "bottom burner", "light switch"),
     ("bottom burner", "light switch", "slide cabinet", "hinge cabinet"),

@@ -162,10 +162,11 @@ class PretrainConfig(TrainConfig):
     """Weight of the VAE's KL term."""
     use_progress: bool = True
     """Train the progress head (False: fixed-length skills as in SPiRL)."""
-    autoregressive: bool = False
-    """Feed the previous action to the decoder (teacher forcing). Off by default: skills run open loop, and on the
-    scripted kitchen data the teacher-forced decoder drifts further when decoding freely (arm error after one
-    30-step window: 0.52 rad autoregressive vs 0.29 rad without, 2000 pretraining steps each)."""
+    autoregressive: bool = True
+    """Feed the previous action to the decoder (teacher forcing), as the paper's decoder does. Skills run open loop,
+    and on the scripted kitchen data the teacher-forced decoder drifts further when it feeds on its own actions
+    (arm error after one 30-step window: 0.52 rad autoregressive vs 0.29 rad with False, 2000 pretraining steps
+    each); RL with False is not yet measured."""
     obs_type: str = "vector"
     """Prior input: 'vector' (observations), 'image' (stacked frames) or 'both' (a dict with 'state' and 'image')."""
     frame_stack: int = 4
