@@ -78,7 +78,8 @@ def dataset_stage(out: Path, config: DemoConfig, console: Any) -> Path:
         kitchen_data.load_kitchen_dataset(path)  # raises a clear error if it is not a kitchen dataset
         console.print(f"reusing dataset {path}")
         return path
-    kitchen_data.generate_kitchen_dataset(path, episodes=config.episodes, seed=config.seed, workers=config.workers)
+    kitchen_data.generate_kitchen_dataset(path, episodes=config.episodes, seed=config.seed, workers=config.workers,
+                                          progress=True)
     return path
 
 

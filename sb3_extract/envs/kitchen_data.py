@@ -245,6 +245,7 @@ def generate_kitchen_dataset(
     variation: float = 1.0,
     overwrite: bool = False,
     verbose: bool = False,
+    progress: bool = False,
 ) -> Path:
     """
     Generate the scripted kitchen dataset.
@@ -260,6 +261,7 @@ def generate_kitchen_dataset(
     :param variation: plan randomisation scale
     :param overwrite: replace an existing dataset at ``out``
     :param verbose: print progress
+    :param progress: show a progress bar of the generated episodes
     :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
     :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
     """
@@ -277,15 +279,22 @@ def generate_kitchen_dataset(
         raise FileExistsError(f"{final} already exists: pass overwrite=True (--overwrite) or choose another path")
     jobs = [(i, seed, tuple(orders[i % len(orders)]), max_steps, action_noise, variation) for i in range(episodes)]
     start = time.time()
-    if workers == 1:
-        results = [_episode_job(job) for job in jobs]
-    else:
-        with mp.get_context("spawn").Pool(min(workers, episodes)) as pool:
+    from tqdm.auto import tqdm
+
+    with tqdm(total=episodes, desc="scripted episodes", unit="ep", disable=not progress) as bar:
+        if workers == 1:
             results = []
-            for res in pool.imap(_episode_job, jobs, chunksize=1):
-                results.append(res)
-                if verbose and len(results) % 10 == 0:
-                    print(f"{len(results)}/{episodes} episodes, {time.time() - start:.0f} s", flush=True)
+            for job in jobs:
+                results.append(_episode_job(job))
+                bar.update()
+        else:
+            with mp.get_context("spawn").Pool(min(workers, episodes)) as pool:
+                results = []
+                for res in pool.imap(_episode_job, jobs, chunksize=1):
+                    results.append(res)
+                    bar.update()
+                    if verbose and len(results) % 10 == 0:
+                        print(f"{len(results)}/{episodes} episodes, {time.time() - start:.0f} s", flush=True)
     elapsed = time.time() - start
     buffers = [
         EpisodeBuffer(
