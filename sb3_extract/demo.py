@@ -132,7 +132,7 @@ def _make_env(library_path: str, gamma: float, monitor_dir: str | None, n_envs: 
         n_envs=n_envs,
         seed=seed,
         monitor_dir=monitor_dir,
-        wrapper_class=SkillEnvWrapper,
+        wrapper_class=SkillEnvWrapper,  # type: ignore[arg-type]
         wrapper_kwargs={"library": library_path, "gamma": gamma},
         vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv,
     )

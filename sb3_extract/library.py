@@ -177,7 +177,7 @@ class SkillLibrary:
                 if any(value.dtype == object for value in arrays.values()):
                     raise ValueError("clustering arrays must be numeric or string arrays, not Python objects")
                 with open(tmp / CLUSTERING_FILE, "wb") as handle:
-                    np.savez(handle, **arrays)
+                    np.savez(handle, **arrays)  # type: ignore[arg-type]
                 meta["files"][CLUSTERING_FILE] = _sha256(tmp / CLUSTERING_FILE)
             (tmp / METADATA_FILE).write_text(json.dumps(meta, indent=2, sort_keys=True))
             backup = None

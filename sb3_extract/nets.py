@@ -21,7 +21,9 @@ ObsSpec = dict[str, Any]
 TensorObs = th.Tensor | dict[str, th.Tensor]
 
 
-def mlp(in_dim: int, out_dim: int, hidden_dim: int = 128, n_layers: int = 4, activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+def mlp(
+    in_dim: int, out_dim: int, hidden_dim: int = 128, n_layers: int = 4, activation: type[nn.Module] = nn.ReLU
+) -> nn.Sequential:
     """Multi-layer perceptron with ``n_layers`` linear layers (``n_layers - 1`` hidden layers of ``hidden_dim``)."""
     if n_layers < 1:
         raise ValueError(f"n_layers must be >= 1, got {n_layers}")
@@ -112,7 +114,9 @@ class ObsEncoder(nn.Module):
             self.children_encoders = nn.ModuleDict(
                 {key: ObsEncoder(sub, image_features_dim) for key, sub in sorted(spec["keys"].items())}
             )
-            self.out_dim = sum(enc.out_dim for enc in self.children_encoders.values())
+            self.out_dim = 0
+            for encoder in self.children_encoders.values():
+                self.out_dim += int(encoder.out_dim)  # type: ignore[arg-type]
         else:
             raise ValueError(f"Unknown observation spec type {kind!r}: expected 'vector', 'image' or 'dict'")
 

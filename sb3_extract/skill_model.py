@@ -118,7 +118,8 @@ class ArgumentPrior(nn.Module):
         super().__init__()
         self.n_skills, self.z_dim = config.n_skills, config.z_dim
         self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim)
-        self.net = mlp(self.obs_encoder.out_dim, 2 * config.n_skills * config.z_dim, config.prior_hidden_dim, config.prior_layers)
+        out_dim = 2 * config.n_skills * config.z_dim
+        self.net = mlp(self.obs_encoder.out_dim, out_dim, config.prior_hidden_dim, config.prior_layers)
 
     def forward(self, obs: TensorObs) -> tuple[th.Tensor, th.Tensor]:
         """:return: mean and log_std, each of shape (B, K, z_dim); log_std clamped to [-5, 2]"""
@@ -194,7 +195,9 @@ class SkillDecoder(nn.Module):
         return self.action_head(out), self.progress_head(out).squeeze(-1)
 
     @th.no_grad()
-    def rollout(self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, steps: int | None = None) -> tuple[th.Tensor, th.Tensor]:
+    def rollout(
+        self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, steps: int | None = None
+    ) -> tuple[th.Tensor, th.Tensor]:
         """Open-loop decoding of a whole skill (``steps`` defaults to ``max_len``).
 
         :return: actions (B, steps, A) and progress (B, steps)
@@ -207,17 +210,18 @@ class SkillDecoder(nn.Module):
         # One LSTM cell step per action, written out with the LSTM's own weights: the part of the input that does
         # not change over the skill (z, d, cond) is projected once, which makes decoding ~3x cheaper than
         # calling nn.LSTM step by step.
-        lstm = self.lstm
+        weight_ih, weight_hh, bias_ih, bias_hh = self.lstm.all_weights[0]
+        bias = bias_ih + bias_hh
         n_static = static.shape[-1]
-        w_static, w_prev = lstm.weight_ih_l0[:, :n_static], lstm.weight_ih_l0[:, n_static:]
-        static_gates = F.linear(static[:, 0], w_static, lstm.bias_ih_l0 + lstm.bias_hh_l0)
+        w_static, w_prev = weight_ih[:, :n_static], weight_ih[:, n_static:]
+        static_gates = F.linear(static[:, 0], w_static, bias)
         batch = z.shape[0]
         hidden = th.zeros(batch, self.config.hidden_dim, device=z.device)
         cell = th.zeros_like(hidden)
         previous = th.zeros(batch, self.config.action_dim, device=z.device)
         actions, hiddens = [], []
         for _ in range(steps):
-            gates = static_gates + F.linear(previous, w_prev) + F.linear(hidden, lstm.weight_hh_l0)
+            gates = static_gates + F.linear(previous, w_prev) + F.linear(hidden, weight_hh)
             in_gate, forget_gate, cell_gate, out_gate = gates.chunk(4, dim=-1)
             cell = th.sigmoid(forget_gate) * cell + th.sigmoid(in_gate) * th.tanh(cell_gate)
             hidden = th.sigmoid(out_gate) * th.tanh(cell)

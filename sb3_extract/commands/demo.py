@@ -14,8 +14,10 @@ HELP = "run the whole method (data, skills, library, PriorSAC) on the scripted k
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default: {DEFAULT_OUT}); the library is OUT/library")
-    parser.add_argument("--full", action="store_true", help="the paper's sizes (600 episodes, 3M env steps) instead of ~10 min")
+    parser.add_argument("--out", default=DEFAULT_OUT,
+                        help=f"output folder (default: {DEFAULT_OUT}); the library is OUT/library")
+    parser.add_argument("--full", action="store_true",
+                        help="the paper's sizes (600 episodes, 3M env steps) instead of ~10 min")
     parser.add_argument("--force", action="store_true", help="retrain the library and the policy even if they exist")
     add_config_argument(parser)
     add_dataclass_arguments(parser, DemoConfig)

@@ -82,7 +82,8 @@ class SkillEnvWrapper(gym.Wrapper):
                 f"[{library.action_low}, {library.action_high}]: the decoder's actions would mean something else."
             )
         check_obs_spec(library.obs_spec, env.observation_space)
-        if library.config.cond_dim and not (isinstance(env.observation_space, spaces.Dict) and cond_key in env.observation_space.spaces):
+        has_cond = isinstance(env.observation_space, spaces.Dict) and cond_key in env.observation_space.spaces
+        if library.config.cond_dim and not has_cond:
             raise ValueError(f"This library is conditioned on a {library.config.cond_dim}-d vector: the env needs a Dict "
                              f"observation with key {cond_key!r}")
 
