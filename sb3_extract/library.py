@@ -16,8 +16,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -29,6 +27,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from stable_baselines3.common.utils import get_device
 
+from sb3_extract.atomic import atomic_folder
 from sb3_extract.skill_model import SkillModel, SkillModelConfig
 
 FORMAT_NAME = "sb3-extract-skill-library"
@@ -165,9 +164,7 @@ class SkillLibrary:
     def save(self, path: str | os.PathLike) -> Path:
         """Write the library folder atomically (a temporary folder renamed into place) and return its path."""
         target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-        try:
+        with atomic_folder(target) as tmp:
             state = {key: value.detach().cpu().contiguous() for key, value in self.model.state_dict().items()}
             save_file(state, str(tmp / WEIGHTS_FILE))
             meta = self.metadata()
@@ -180,18 +177,6 @@ class SkillLibrary:
                     np.savez(handle, **arrays)  # type: ignore[arg-type]
                 meta["files"][CLUSTERING_FILE] = _sha256(tmp / CLUSTERING_FILE)
             (tmp / METADATA_FILE).write_text(json.dumps(meta, indent=2, sort_keys=True))
-            backup = None
-            if target.exists():
-                backup = target.with_name(f".{target.name}.old")
-                if backup.exists():
-                    shutil.rmtree(backup)
-                target.rename(backup)
-            tmp.rename(target)
-            if backup is not None:
-                shutil.rmtree(backup)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
         self.path = str(target)
         return target
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
     raise ImportError("Plots need matplotlib: pip install 'sb3-extract[plots]'") from exc
 
+from sb3_extract.atomic import atomic_file
 from sb3_extract.offline.cluster import compute_differences
 from sb3_extract.offline.segments import segments_to_array
 
@@ -71,15 +71,8 @@ def _save(fig: Figure, path: str | os.PathLike, dpi: int = 110) -> Path:
     if target.suffix.lower() != ".png":
         raise ValueError(f"Plots are written as PNG: give a path ending in .png, got {target}")
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            fig.savefig(handle, format="png", dpi=dpi, bbox_inches="tight")
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(target) as handle:
+        fig.savefig(handle, format="png", dpi=dpi, bbox_inches="tight")
     return target
 
 

@@ -122,3 +122,15 @@ def test_pickled_weights_rejected(library, tmp_path):
 def test_skill_length_uses_progress_threshold(library):
     assert library.skill_length(np.array([0.1, 0.5, 0.95, 0.99, 1.0, 1.0])) == 3
     assert library.skill_length(np.zeros(6)) == 6
+
+
+def test_saved_files_get_normal_permissions(library, tmp_path):
+    # temporary files and folders are private until renamed; the final artifact must not stay private
+    import os
+    import stat
+
+    mask = os.umask(0)
+    os.umask(mask)
+    path = library.save(tmp_path / "lib")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o777 & ~mask
+    assert stat.S_IMODE((path / WEIGHTS_FILE).stat().st_mode) == 0o666 & ~mask

@@ -14,13 +14,14 @@ import json
 import logging
 import os
 import re
-import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, overload
 
 import numpy as np
+
+from sb3_extract.atomic import atomic_file
 
 logger = logging.getLogger(__name__)
 
@@ -278,15 +279,8 @@ class TrajectoryDataset(Sequence[Trajectory]):
             if traj.language is not None:
                 arrays[prefix + "language"] = np.array(traj.language)
             arrays[prefix + "name"] = np.array(traj.name)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                (np.savez_compressed if compress else np.savez)(f, **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_file(path) as handle:
+            (np.savez_compressed if compress else np.savez)(handle, **arrays)
         return path
 
     @classmethod

@@ -15,7 +15,6 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -25,6 +24,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_extract.atomic import atomic_file
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
 
 logger = logging.getLogger(__name__)
@@ -447,15 +447,8 @@ def save_r3m_checkpoint(convnet: ResNet, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {"module.convnet." + k: v for k, v in convnet.state_dict().items()}
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save({"r3m": state}, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path) as handle:
+        torch.save({"r3m": state}, handle)
     return path
 
 
@@ -619,24 +612,16 @@ def _split(flat: np.ndarray, lengths: Sequence[int]) -> list[np.ndarray]:
 
 def _write_cache(path: Path, flat: np.ndarray, lengths: Sequence[int], indices: Sequence[int], key: str, config: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                embeddings=flat,
-                lengths=np.asarray(lengths, dtype=np.int64),
-                indices=np.asarray(indices, dtype=np.int64),
-                key=np.array(key),
-                embedder=np.array(json.dumps(config, sort_keys=True)),
-                format=np.array(_CACHE_FORMAT),
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    logger.info("Embeddings cached at %s", path)
+    with atomic_file(path) as handle:
+        np.savez(
+            handle,
+            embeddings=flat,
+            lengths=np.asarray(lengths, dtype=np.int64),
+            indices=np.asarray(indices, dtype=np.int64),
+            key=np.array(key),
+            embedder=np.array(json.dumps(config, sort_keys=True)),
+            format=np.array(_CACHE_FORMAT),
+        )
 
 
 def _read_cache(path: Path, key: str, lengths: Sequence[int]) -> np.ndarray | None:

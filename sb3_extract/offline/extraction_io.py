@@ -13,17 +13,14 @@ by a complete new one (and only with ``overwrite=True``).
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
-import shutil
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sb3_extract.atomic import atomic_folder
 from sb3_extract.offline.checkpoints import jsonable
 from sb3_extract.offline.cluster import ExtractionResult, Segment, SkillClusterer
 
@@ -31,33 +28,6 @@ EXTRACTION_FORMAT = "sb3-extract-extraction"
 EXTRACTION_VERSION = 1
 
 __all__ = ["atomic_folder", "load_extraction", "read_segments_csv", "save_extraction", "write_segments_csv"]
-
-
-@contextlib.contextmanager
-def atomic_folder(target: str | Path, overwrite: bool = False) -> Iterator[Path]:
-    """Yield a temporary folder next to ``target``; on success it replaces ``target``, on error it is removed.
-
-    :raises ValueError: if ``target`` exists and ``overwrite`` is False (checked before anything is written)
-    """
-    target = Path(target)
-    if target.exists() and not overwrite:
-        raise ValueError(f"Output folder {target} already exists: pass --overwrite (overwrite=True) or choose another folder.")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    try:
-        yield tmp
-        backup = None
-        if target.exists():
-            backup = target.with_name(f".{target.name}.old")
-            if backup.exists():
-                shutil.rmtree(backup)
-            target.rename(backup)
-        tmp.rename(target)
-        if backup is not None:
-            shutil.rmtree(backup)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def write_segments_csv(path: Path, segments: list[Segment]) -> None:
