@@ -31,7 +31,7 @@ DEFAULT_OUT = "runs/demo"
 class DemoConfig:
     """Sizes of the demo's stages (defaults: about 10 minutes on a 2-core CPU; ``FULL_DEMO``: the paper's sizes)."""
 
-    episodes: int = 100
+    episodes: int = 200
     """Scripted episodes to generate (kitchen-mixed has 621)."""
     n_skills: int = 8
     """K, the number of skills (K-means clusters)."""
