@@ -149,12 +149,18 @@ class SkillLibrary:
         steps = self.max_skill_len
         return actions[:, :steps].cpu().numpy(), progress[:, :steps].cpu().numpy()
 
-    def skill_length(self, progress: np.ndarray) -> int:
-        """Number of steps to execute for one decoded skill: up to the first step whose progress >= threshold."""
+    def skill_length(self, progress: np.ndarray, threshold: float | None = None, max_len: int | None = None) -> int:
+        """Number of steps to execute for one decoded skill: up to the first step whose progress >= threshold.
+
+        :param threshold: override of ``progress_threshold``
+        :param max_len: override of ``max_skill_len``
+        """
+        max_len = self.max_skill_len if max_len is None else max_len
         if not self.config.use_progress:
-            return self.max_skill_len
-        done = np.flatnonzero(progress[: self.max_skill_len] >= self.progress_threshold)
-        return int(done[0]) + 1 if done.size else self.max_skill_len
+            return max_len
+        threshold = self.progress_threshold if threshold is None else threshold
+        done = np.flatnonzero(progress[:max_len] >= threshold)
+        return int(done[0]) + 1 if done.size else max_len
 
     def to(self, device: th.device | str) -> SkillLibrary:
         self.model.to(get_device(device))

@@ -16,8 +16,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
@@ -33,6 +31,11 @@ class _SMDPDiscounts:
     n_envs: int
     pos: int
     discounts: np.ndarray
+
+    def __init__(self, *args: Any, gamma: float = 0.99, smdp: bool = True, **kwargs: Any) -> None:
+        # one constructor for both buffers: SB3's own arguments go through unchanged
+        super().__init__(*args, **kwargs)
+        self._setup_discounts(gamma, smdp)
 
     def _setup_discounts(self, gamma: float, smdp: bool) -> None:
         if not 0.0 <= gamma <= 1.0:
@@ -81,28 +84,6 @@ class SkillReplayBuffer(_SMDPDiscounts, ReplayBuffer):
     :param smdp: store ``gamma ** tau`` and the discounted in-skill return (True) or ``gamma`` and the plain sum
     """
 
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        gamma: float = 0.99,
-        smdp: bool = True,
-    ):
-        super().__init__(
-            buffer_size,
-            observation_space,
-            action_space,
-            device=device,
-            n_envs=n_envs,
-            optimize_memory_usage=optimize_memory_usage,
-            handle_timeout_termination=handle_timeout_termination,
-        )
-        self._setup_discounts(gamma, smdp)
 
     def add(
         self,
@@ -142,28 +123,6 @@ class DictSkillReplayBuffer(_SMDPDiscounts, DictReplayBuffer):
     Parameters as in :class:`SkillReplayBuffer`.
     """
 
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Dict,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        gamma: float = 0.99,
-        smdp: bool = True,
-    ):
-        super().__init__(
-            buffer_size,
-            observation_space,
-            action_space,
-            device=device,
-            n_envs=n_envs,
-            optimize_memory_usage=optimize_memory_usage,
-            handle_timeout_termination=handle_timeout_termination,
-        )
-        self._setup_discounts(gamma, smdp)
 
     def add(  # type: ignore[override]
         self,

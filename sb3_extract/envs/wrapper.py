@@ -138,11 +138,7 @@ class SkillEnvWrapper(gym.Wrapper):
         if self.library.config.cond_dim:
             cond = np.asarray(self._last_obs[self.cond_key], dtype=np.float32)[None]
         actions, progress = self.library.decode(skill, z[None], cond)
-        if self.library.config.use_progress:
-            done = np.flatnonzero(progress[0, : self.max_skill_len] >= self.progress_threshold)
-            length = int(done[0]) + 1 if done.size else self.max_skill_len
-        else:
-            length = self.max_skill_len
+        length = self.library.skill_length(progress[0], self.progress_threshold, self.max_skill_len)
         return np.clip(actions[0, :length], self._low_action_space.low, self._low_action_space.high)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:

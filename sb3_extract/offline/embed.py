@@ -15,6 +15,7 @@ import hashlib
 import json
 import logging
 import os
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -294,7 +295,7 @@ def _infer_arch(state_dict: dict[str, torch.Tensor]) -> str:
     raise ValueError(f"Checkpoint is not a known ResNet: {block.__name__} blocks per stage {layers}.")
 
 
-class _ImageEmbedder:
+class _ImageEmbedder(ABC):
     """Shared batching for image encoders: ``(N, H, W, 3)`` or ``(H, W, 3)`` uint8 in 0..255 -> ``(N, D)``."""
 
     name = "image"
@@ -318,8 +319,9 @@ class _ImageEmbedder:
         # (N, H, W, 3) -> (N, 3, H, W) float in 0..255 on the device; the normalisation happens in _encode
         return batch.to(self.device, non_blocking=True).permute(0, 3, 1, 2).float()
 
+    @abstractmethod
     def _encode(self, batch: torch.Tensor) -> torch.Tensor:
-        raise NotImplementedError
+        """Features of a (N, 3, H, W) float batch in 0..255 (each model does its own normalisation)."""
 
     def embed(self, frames_or_batch: Any) -> np.ndarray:
         """Embed frames in chunks of ``batch_size``.

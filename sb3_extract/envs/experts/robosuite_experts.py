@@ -19,6 +19,7 @@ approach height make demonstrations varied, as human teleoperation data is.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any
 
@@ -67,7 +68,7 @@ class ExpertConfig:
     """Turn the hand to the object's yaw before grasping."""
 
 
-class _WaypointExpert:
+class _WaypointExpert(ABC):
     """Base class: ``reset(raw_obs)`` at the start of an episode, then ``act(raw_obs)`` every step."""
 
     def __init__(self, config: ExpertConfig | None = None, seed: int | None = None) -> None:
@@ -122,8 +123,9 @@ class _WaypointExpert:
             return True
         return False
 
-    def act(self, raw_obs: dict[str, Any]) -> np.ndarray:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def act(self, raw_obs: dict[str, Any]) -> np.ndarray:
+        """The next OSC action for the task's current phase."""
 
 
 class LiftExpert(_WaypointExpert):
