@@ -83,22 +83,6 @@ def make_controller_config(controller: str = "OSC_POSE", robot: str = "Panda") -
     return refactor_composite_controller_config(part, robot, ["right"])
 
 
-def fast_render_settings(model: Any, width: int, height: int) -> None:
-    """
-    Cheap offscreen rendering for software OpenGL (Mesa llvmpipe): no shadows, no multisampling, no reflections and an
-    offscreen buffer of the image size. Frames look a little different from robosuite's defaults, so data and
-    evaluation must use the same setting.
-
-    :param model: ``mujoco.MjModel``
-    """
-    model.vis.quality.shadowsize = 0
-    model.vis.quality.offsamples = 0
-    model.light_castshadow[:] = 0
-    model.mat_reflectance[:] = 0
-    model.vis.global_.offwidth = int(width)
-    model.vis.global_.offheight = int(height)
-
-
 class RobosuiteEnv(gym.Env):
     """
     A robosuite manipulation task as a Gymnasium env (see the module docstring for actions, reward, observations).
@@ -117,7 +101,7 @@ class RobosuiteEnv(gym.Env):
     :param max_episode_steps: truncate after this many steps (``None``: never; ``gym.make`` adds a ``TimeLimit``)
     :param terminate_on_success: end the episode at the first success
     :param control_freq: control steps per second
-    :param fast_render: cheap rendering settings (see :func:`fast_render_settings`)
+    :param fast_render: cheap rendering settings (see :func:`sb3_extract.envs.pixels.cheap_render_settings`)
     :param render_mode: ``None`` or ``"rgb_array"`` (frames of ``camera`` at ``image_size``)
     :param seed: seed of robosuite's random object placement (``reset(seed=...)`` re-seeds it)
     :param robosuite_kwargs: further arguments of ``robosuite.make`` (e.g. ``initialization_noise``)
@@ -234,7 +218,9 @@ class RobosuiteEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def _apply_render_settings(self) -> None:
-        fast_render_settings(self._env.sim.model._model, self.image_size, self.image_size)
+        from sb3_extract.envs.pixels import cheap_render_settings  # mujoco is imported only with robosuite
+
+        cheap_render_settings(self._env.sim.model._model, self.image_size, self.image_size)
         context = getattr(self._env.sim, "_render_context_offscreen", None)
         if context is not None:  # rebuild the GL buffers at the new size
             context.con.free()
@@ -402,7 +388,6 @@ __all__ = [
     "ROBOSUITE_ENV_IDS",
     "TASK_INSTRUCTIONS",
     "RobosuiteEnv",
-    "fast_render_settings",
     "import_robosuite",
     "make_controller_config",
     "register_robosuite_envs",
