@@ -195,7 +195,9 @@ def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any])
                                               **section.get("pretrain", {})}})
     if pretrain.max_len != horizon:
         raise ValueError(f"spirl.pretrain.max_len ({pretrain.max_len}) must equal spirl.horizon ({horizon})")
-    run_dir = cache / f"library_spirl_{short_hash([str(dataset_path.resolve()), horizon, pretrain.to_dict()])}"
+    # one skill: the skill prior's loss is identically 0, so its settings are not part of the library's identity
+    key = {k: v for k, v in pretrain.to_dict().items() if k != "skill_prior_smoothing"}
+    run_dir = cache / f"library_spirl_{short_hash([str(dataset_path.resolve()), horizon, key])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     print(f"pretraining the SPiRL library (H={horizon}) in {run_dir}", flush=True)

@@ -12,10 +12,12 @@ The loss (all terms masked so that padding never enters):
 .. math::
 
     L = \\underbrace{\\|a - \\hat a\\|^2}_{recon} + \\underbrace{(l - \\hat l)^2}_{progress}
-        + \\beta\\, KL(q(z|a,d) \\| N(0, I)) - \\log p_d(d | s_1) - \\log p_z(\\bar z | s_1, d)
+        + \\beta\\, KL(q(z|a,d) \\| N(0, I)) - \\sum_k \\tilde y_k \\log p_d(k | s_1) - \\log p_z(\\bar z | s_1, d),
+    \\qquad \\tilde y = (1 - \\epsilon)\\, \\mathrm{onehot}(d) + \\epsilon / K
 
-where ``\\bar z`` is a stop-gradient sample of ``q``. ``n_skills=1``, ``use_progress=False`` and a fixed segment
-length give the SPiRL baseline with the same machinery.
+where ``\\bar z`` is a stop-gradient sample of ``q`` and ``\\epsilon`` the skill prior's label smoothing
+(``skill_prior_smoothing``; 0 gives the paper's ``-\\log p_d(d | s_1)``). ``n_skills=1``, ``use_progress=False`` and
+a fixed segment length give the SPiRL baseline with the same machinery.
 """
 
 from __future__ import annotations
@@ -58,6 +60,10 @@ class SkillModelConfig:
     """Maximum skill length (30 kitchen, 40 LIBERO); longer segments are trained on random windows."""
     beta: float = 1e-3
     """Weight of the KL term of the VAE."""
+    skill_prior_smoothing: float = 0.1
+    """Label smoothing of the skill prior's cross-entropy. Without it, a skill label the state determines drives the
+    prior's logits apart without bound (logit ranges of 40-76 on the scripted kitchen data); the RL policy starts as
+    a copy of the prior, its softmax is then saturated and its skill choice never moves (gradient ~ pi (1 - pi))."""
     use_progress: bool = True
     """Predict the progress l_t = t / T and stop skills on it (False: fixed-length skills, as SPiRL)."""
     autoregressive: bool = True
@@ -73,6 +79,8 @@ class SkillModelConfig:
                 raise ValueError(f"SkillModelConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.cond_dim < 0:
             raise ValueError(f"SkillModelConfig.cond_dim must be >= 0, got {self.cond_dim}")
+        if not 0.0 <= self.skill_prior_smoothing < 1.0:
+            raise ValueError(f"SkillModelConfig.skill_prior_smoothing must be in [0, 1), got {self.skill_prior_smoothing}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -275,7 +283,7 @@ class SkillModel(nn.Module):
             progress = th.zeros((), device=actions.device)
         kl = gaussian_kl(mean, log_std, th.zeros_like(mean), th.zeros_like(log_std)).mean()
 
-        skill_prior = F.cross_entropy(self.skill_prior(batch["obs"]), skill)
+        skill_prior = F.cross_entropy(self.skill_prior(batch["obs"]), skill, label_smoothing=self.config.skill_prior_smoothing)
         prior_mean, prior_log_std = self.arg_prior(batch["obs"])
         rows = th.arange(skill.shape[0], device=skill.device)
         arg_prior = -gaussian_log_prob(z.detach(), prior_mean[rows, skill], prior_log_std[rows, skill]).mean()

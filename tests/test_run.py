@@ -206,11 +206,26 @@ def test_logs_callbacks_and_progress_bar(tmp_path):
         "train/kl_skill",
         "train/kl_arg",
         "train/alpha_z",
+        "train/skill_entropy",
         "rollout/skill_length",
         "rollout/ep_rew_mean",
         "rollout/success_rate",
     ):
         assert key in columns, key
+
+
+@pytest.mark.parametrize("saturated", [False, True])
+def test_warns_when_the_skill_prior_is_saturated(saturated, recwarn):
+    env = skill_env()
+    if saturated:  # logits spread by hundreds of nats: the copied policy's softmax passes no gradient
+        with th.no_grad():
+            last = [m for m in env.library.model.skill_prior.net.modules() if isinstance(m, th.nn.Linear)][-1]
+            last.weight.mul_(1e4)
+    PriorSAC("SkillPolicy", env, seed=0, **FAST).learn(100)
+    messages = [str(w.message) for w in recwarn if "skill prior is saturated" in str(w.message)]
+    assert len(messages) == (1 if saturated else 0)
+    if saturated:
+        assert "skill_prior_smoothing" in messages[0]
 
 
 def test_clear_errors():

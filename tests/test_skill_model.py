@@ -89,3 +89,27 @@ def test_config_validation():
         SkillModelConfig.from_dict({"action_dim": 2, "obs_spec": SPEC, "zdim": 3})
     with pytest.raises(ValueError, match="actions"):
         make_model().loss({**make_batch(), "actions": th.zeros(3, 6, 5)})
+
+
+@pytest.mark.parametrize("smoothing", [0.0, 0.1])
+def test_skill_prior_smoothing_bounds_the_prior_logits(smoothing):
+    # the skill is a function of the state (as on scripted data): plain cross-entropy drives the prior's probability
+    # of the labelled skill to 1, label smoothing eps stops it at 1 - eps + eps / K
+    model = make_model(skill_prior_smoothing=smoothing)
+    obs, skill = th.randn(3, 4), th.tensor([0, 1, 2])
+    optimizer = th.optim.Adam(model.skill_prior.parameters(), lr=1e-2)
+    for _ in range(400):
+        loss = model.loss({**make_batch(), "obs": obs, "skill": skill})["skill_prior"]
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    top = th.softmax(model.skill_prior(obs), dim=-1)[th.arange(3), skill]
+    if smoothing:
+        assert th.allclose(top, th.full((3,), 1 - smoothing + smoothing / 3), atol=0.01)
+    else:
+        assert (top > 0.995).all()  # and still rising
+
+
+def test_skill_prior_smoothing_validation():
+    with pytest.raises(ValueError, match="skill_prior_smoothing"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, skill_prior_smoothing=1.0)

@@ -7,7 +7,8 @@ minimising the model's single loss (see :mod:`sb3_extract.skill_model`)
 .. math::
 
     L = \\|a - \\hat a\\|^2 + (l - \\hat l)^2 + \\beta\\,KL(q(z|a,d)\\,\\|\\,N(0,I))
-        - \\log p_d(d|s_1) - \\log p_z(\\bar z|s_1,d)
+        - \\sum_k \\tilde y_k \\log p_d(k|s_1) - \\log p_z(\\bar z|s_1,d),
+    \\qquad \\tilde y = (1 - \\epsilon)\\,\\mathrm{onehot}(d) + \\epsilon / K
 
 with AdamW. The output folder holds::
 
@@ -160,6 +161,10 @@ class PretrainConfig(TrainConfig):
     """Output size of the priors' conv encoder (image observations)."""
     beta: float = 1e-3
     """Weight of the VAE's KL term."""
+    skill_prior_smoothing: float = 0.1
+    """Label smoothing eps of the skill prior's cross-entropy (targets (1 - eps) one-hot + eps / K): it bounds the
+    prior's logit range by log(1 + K (1 - eps) / eps), 4.3 nats for K = 8, so the policy copied from the prior can
+    still learn (see ``SkillModelConfig.skill_prior_smoothing``). 0 gives the paper's plain cross-entropy."""
     use_progress: bool = True
     """Train the progress head (False: fixed-length skills as in SPiRL)."""
     autoregressive: bool = True
@@ -199,6 +204,7 @@ class PretrainConfig(TrainConfig):
             image_features_dim=self.image_features_dim,
             max_len=self.max_len,
             beta=self.beta,
+            skill_prior_smoothing=self.skill_prior_smoothing,
             use_progress=self.use_progress,
             autoregressive=self.autoregressive,
             cond_dim=cond_dim,

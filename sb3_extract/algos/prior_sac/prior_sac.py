@@ -62,6 +62,32 @@ class EnvStepProgressBar(ProgressBarCallback):
         return True
 
 
+def warn_if_prior_saturated(logits: th.Tensor, max_range: float = 20.0) -> bool:
+    """
+    Warn when the skill prior's softmax is saturated on most of a batch of states (logit range above ``max_range``
+    nats, i.e. other skills below ``e^-20``). The skill policy starts as a copy of the prior; the gradient of its
+    skill probabilities is ``pi (1 - pi)``, about 0 there, so its skill choice could never move off the prior's.
+
+    :param logits: the prior's skill logits on a batch, (B, K)
+    :return: whether it warned
+    """
+    if logits.shape[-1] < 2:
+        return False
+    spread = (logits.max(dim=-1).values - logits.min(dim=-1).values).float()
+    saturated = float((spread > max_range).float().mean())
+    if saturated <= 0.5:
+        return False
+    warnings.warn(
+        f"The library's skill prior is saturated: on {saturated:.0%} of a batch of states its logits span more than "
+        f"{max_range:g} nats (median {float(spread.median()):.0f}). The skill policy starts as a copy of the prior "
+        "and a saturated softmax passes no gradient, so PriorSAC cannot learn to choose other skills than the "
+        "prior's. Pretrain the library with label smoothing on the skill prior "
+        "(PretrainConfig(skill_prior_smoothing=0.1), the default).",
+        stacklevel=2,
+    )
+    return True
+
+
 class PriorSAC(OffPolicyAlgorithm):
     """
     Prior-regularised hybrid SAC over skills (EXTRACT, Zhang et al., CoRL 2024, https://arxiv.org/abs/2406.17768),
@@ -206,6 +232,7 @@ class PriorSAC(OffPolicyAlgorithm):
         self.overlap_updates = overlap_updates
         self._update_executor: ThreadPoolExecutor | None = None
         self._pending_gradient_steps = 0
+        self._prior_checked = False  # warn_if_prior_saturated runs once, on the first update
         self.library = library
         self.library_path: str | None = None
         self.log_alpha_z: th.Tensor | None = None
@@ -343,7 +370,7 @@ class PriorSAC(OffPolicyAlgorithm):
             optimizers.append(self.alpha_z_optimizer)
         self._update_learning_rate(optimizers)
 
-        actor_losses, critic_losses, kl_skills, kl_args, alpha_zs = [], [], [], [], []
+        actor_losses, critic_losses, kl_skills, kl_args, alpha_zs, entropies = [], [], [], [], [], []
         single_skill = not self.per_skill_args
         for gradient_step in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
@@ -358,6 +385,9 @@ class PriorSAC(OffPolicyAlgorithm):
             next_dist = next_dist.detach()
             with th.no_grad():
                 prior, next_prior = self.policy.prior(both_obs).split(batch)
+            if not self._prior_checked:
+                self._prior_checked = True
+                warn_if_prior_saturated(prior.logits)
             # KL_d (B,) and KL_z (B, K), summed over argument dims
             kl_skill, kl_arg = dist.kl(prior)
             expected_kl_arg = skill_expectation(dist.probs.detach(), kl_arg.detach())
@@ -402,6 +432,7 @@ class PriorSAC(OffPolicyAlgorithm):
             actor_losses.append(loss_pi.item())
             kl_skills.append(kl_skill.mean().item())
             kl_args.append(expected_kl_arg.mean().item())
+            entropies.append(th.distributions.Categorical(logits=dist.logits.detach()).entropy().mean().item())
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -409,6 +440,7 @@ class PriorSAC(OffPolicyAlgorithm):
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         self.logger.record("train/kl_skill", np.mean(kl_skills))
         self.logger.record("train/kl_arg", np.mean(kl_args))
+        self.logger.record("train/skill_entropy", np.mean(entropies))
         self.logger.record("train/alpha_z", np.mean(alpha_zs))
         self.logger.record("train/alpha_d", self.alpha_d)
 
