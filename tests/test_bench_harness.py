@@ -32,14 +32,30 @@ bc_sac:
 """
 
 
-def _load_harness():
-    spec = importlib.util.spec_from_file_location("bench_run", RUN)
+def _load_script(name: str):
+    spec = importlib.util.spec_from_file_location(f"bench_{Path(name).stem}", REPO / "benchmarks" / name)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
-harness = _load_harness()
+harness = _load_script("run.py")
+
+
+def test_skill_plan_covers_every_step_in_windows():
+    # a 23-step segment and a 4-step one, max length 10: windows 10 + 10 + 3 and 4, in order, as many steps as the data
+    import numpy as np
+    from gymnasium import spaces
+
+    from sb3_extract.offline.cluster import Segment
+    from sb3_extract.testing import make_tiny_library
+
+    replay = _load_script("skill_replay.py")
+    library = make_tiny_library(spaces.Box(-1, 1, (4,)), spaces.Box(-1, 1, (9,)), n_skills=2, max_len=10)
+    actions = np.random.default_rng(0).uniform(-1, 1, (27, 9)).astype(np.float32)
+    plan, stats = replay.skill_plan(library, actions, [Segment(0, 0, 23, 1), Segment(0, 23, 27, 0)])
+    assert plan.shape == actions.shape and np.all(np.abs(plan) <= 1)
+    assert [w["length"] for w in stats] == [10, 10, 3, 4]
 
 
 def _run(*args: str) -> str:
@@ -100,6 +116,16 @@ def test_sweep_report_and_resume(tmp_path):
     for method in ("extract", "spirl", "sac", "bc_sac"):
         assert f"| {method} | 1 |" in table
     assert not list(out.glob("*.tmp")) and not list(out.glob(".*.tmp"))
+
+    # skill_replay.py on the sweep's cached dataset, extraction and EXTRACT library
+    replay = _load_script("skill_replay.py")
+    library = str(next(cache.glob("library_extract_*/final_library")))
+    result = replay.evaluate(library, str(cache / "dataset_e3_s0"), str(next(cache.glob("extraction_*"))), 2, 0.01)
+    assert result["episodes"] == 2 and [r["episode"] for r in result["results"]] == [0, 1]
+    for r in result["results"]:
+        assert all(0 <= r[key] <= 4 for key in ("data", "raw", "skills"))
+    summary = result["summary"]
+    assert 1 <= summary["predicted_length"] <= 10 and 1 <= summary["length"] <= 10 and summary["abs_error"] > 0
 
 
 def _write(path: Path, rows: list[tuple]) -> None:

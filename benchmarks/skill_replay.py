@@ -1,0 +1,149 @@
+#!/usr/bin/env python
+"""Can a skill library reproduce its own kitchen demonstrations? An upper bound on what RL over its skills can reach.
+
+For each dataset episode, from the episode's recorded initial simulator state, three action plans run open loop in
+the kitchen with the episode's own subtask order:
+
+- ``data``: the subtasks the (closed-loop) expert completed when the episode was recorded;
+- ``raw``: the recorded actions replayed open loop (the env's observation noise makes a replay diverge);
+- ``skills``: every extracted segment cut into windows of the library's maximum length, each window encoded by the
+  library's argument encoder (posterior mean ``z``) and decoded by its decoder, ``(d, z)`` exactly as the data
+  labels them. RL can only do as well as this where it picks the same skills, though it can pick other arguments.
+
+It also prints the decoder's open-loop action error on those windows (mean ``|a_hat - a|`` per action dimension and
+the mean ``|sum_t (a_hat_t - a_t)|`` per window: the position-target drift, since kitchen actions are joint-velocity
+commands) and the predicted skill length against the window's::
+
+    python benchmarks/skill_replay.py --library LIB --dataset DATASET --extraction EXTRACTION [--episodes 10]
+        [--robot-noise 0.01] [--json out.json]
+
+``DATASET`` is a kitchen Minari folder from ``sb3_extract.envs.kitchen_data`` (it records ``sim_state`` and
+``subtask`` in its infos); ``EXTRACTION`` the folder ``sb3-extract extract`` wrote for it (``benchmarks/run.py``
+caches both under ``benchmarks/results/cache``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # `python benchmarks/skill_replay.py` from a checkout without an install
+    sys.path.insert(0, str(REPO))
+
+
+def skill_plan(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[np.ndarray, list[dict[str, float]]]:
+    """The episode's actions as the library reconstructs them, window by window, and per-window error statistics."""
+    import torch as th
+
+    max_len = library.max_skill_len
+    planned, stats = [], []
+    for segment in segments:
+        for start in range(segment.start, segment.end, max_len):
+            end = min(start + max_len, segment.end)
+            window = th.zeros(1, max_len, actions.shape[1])
+            window[0, : end - start] = th.as_tensor(actions[start:end])
+            mask = th.zeros(1, max_len, dtype=th.bool)
+            mask[0, : end - start] = True
+            with th.no_grad():
+                z, _ = library.model.encoder(window, mask, th.tensor([segment.skill]))
+            decoded, progress = library.decode(segment.skill, z.numpy()[0])
+            decoded = np.clip(decoded[0, : end - start], library.action_low, library.action_high)
+            error = decoded - actions[start:end]
+            planned.append(decoded)
+            stats.append({"abs_error": float(np.abs(error).mean()), "drift": float(np.abs(error.sum(0)).mean()),
+                          "predicted_length": library.skill_length(progress[0]), "length": end - start})
+    return np.concatenate(planned).astype(np.float32), stats
+
+
+def replay(order: list[str], sim_state: np.ndarray, plan: np.ndarray, robot_noise: float, seed: int) -> int:
+    """Subtasks of ``order`` completed when ``plan`` runs open loop from ``sim_state``."""
+    from sb3_extract.envs.kitchen import KitchenTaskEnv
+
+    env = KitchenTaskEnv(tasks=order, max_episode_steps=None, robot_noise_ratio=robot_noise)
+    try:
+        env.reset(seed=seed)
+        env.set_sim_state(sim_state)
+        for action in plan:
+            env.step(action)
+        return int(env.tasks_completed)
+    finally:
+        env.close()
+
+
+def evaluate(library_path: str, dataset_path: str, extraction_path: str, episodes: int, robot_noise: float) -> dict:
+    """Replay the first ``episodes`` complete-order episodes; returns per-episode results and the means."""
+    import torch as th
+
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS
+    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
+    from sb3_extract.library import SkillLibrary
+    from sb3_extract.offline.extraction_io import load_extraction
+
+    th.set_num_threads(1)
+    library = SkillLibrary.load(library_path)
+    dataset = load_kitchen_dataset(dataset_path)
+    extraction = load_extraction(extraction_path)[0]
+    by_episode: dict[int, list[Any]] = defaultdict(list)
+    for segment in extraction.segments:
+        by_episode[segment.trajectory].append(segment)
+    if len(by_episode) != dataset.total_episodes:
+        raise ValueError(f"{extraction_path} labels {len(by_episode)} trajectories but {dataset_path} has "
+                         f"{dataset.total_episodes} episodes: pass the extraction made from this dataset")
+    results, windows = [], []
+    for index, episode in enumerate(dataset.iterate_episodes()):
+        if len(results) == episodes:
+            break
+        subtasks = [int(s) for s in dict.fromkeys(np.asarray(episode.infos["subtask"]).tolist()) if s >= 0]
+        order = [ALL_SUBTASKS[s] for s in subtasks]
+        actions = np.asarray(episode.actions, dtype=np.float32)
+        plan, stats = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
+        sim_state = np.asarray(episode.infos["sim_state"][0])
+        results.append({
+            "episode": index, "order": order, "data": int(episode.infos["tasks_completed"][-1]),
+            "raw": replay(order, sim_state, actions, robot_noise, seed=index),
+            "skills": replay(order, sim_state, plan, robot_noise, seed=index),
+        })
+        windows.extend(stats)
+        print(json.dumps(results[-1]), flush=True)
+    if not results:
+        raise ValueError(f"{dataset_path} has no episodes to replay")
+    summary = {key: float(np.mean([r[key] for r in results])) for key in ("data", "raw", "skills")}
+    summary.update({key: float(np.mean([w[key] for w in windows]))
+                    for key in ("abs_error", "drift", "predicted_length", "length")})
+    return {"library": library_path, "episodes": len(results), "robot_noise": robot_noise, "summary": summary,
+            "results": results}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--library", required=True, help="skill library folder")
+    parser.add_argument("--dataset", required=True, help="kitchen Minari dataset folder")
+    parser.add_argument("--extraction", required=True, help="extraction folder of that dataset")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes to replay")
+    parser.add_argument("--robot-noise", type=float, default=0.01, help="robot_noise_ratio of the replay env")
+    parser.add_argument("--json", default=None, help="also write the results here")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        raise SystemExit("--episodes must be >= 1")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    out = evaluate(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise)
+    s = out["summary"]
+    print(f"subtasks completed of 4, mean over {out['episodes']} episodes: data {s['data']:.2f}, raw replay "
+          f"{s['raw']:.2f}, skill reconstruction {s['skills']:.2f}; decoder open loop: |error| {s['abs_error']:.3f} "
+          f"per action dim, drift {s['drift']:.2f} per window, length {s['predicted_length']:.1f} predicted vs "
+          f"{s['length']:.1f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
