@@ -62,8 +62,9 @@ class SkillModelConfig:
     """Weight of the KL term of the VAE."""
     skill_prior_smoothing: float = 0.1
     """Label smoothing of the skill prior's cross-entropy. Without it, a skill label the state determines drives the
-    prior's logits apart without bound (logit ranges of 40-76 on the scripted kitchen data); the RL policy starts as
-    a copy of the prior, its softmax is then saturated and its skill choice never moves (gradient ~ pi (1 - pi))."""
+    prior's logits apart without bound (ranges of 36 nats median on the scripted kitchen data, up to 76); the RL
+    policy starts as a copy of the prior, its softmax is then saturated and its skill choice never moves (gradient
+    ~ pi (1 - pi))."""
     use_progress: bool = True
     """Predict the progress l_t = t / T and stop skills on it (False: fixed-length skills, as SPiRL)."""
     autoregressive: bool = True
