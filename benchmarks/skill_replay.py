@@ -40,26 +40,30 @@ if str(REPO) not in sys.path:  # `python benchmarks/skill_replay.py` from a chec
 
 
 def skill_plan(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[np.ndarray, list[dict[str, float]]]:
-    """The episode's actions as the library reconstructs them, window by window, and per-window error statistics."""
+    """The episode's actions as the library reconstructs them, window by window, and per-window error statistics.
+
+    All windows of the episode go through the encoder in one batch and through the decoder in one batch.
+    """
     import torch as th
 
     max_len = library.max_skill_len
+    windows = [(start, min(start + max_len, s.end), s.skill) for s in segments for start in range(s.start, s.end, max_len)]
+    padded = np.zeros((len(windows), max_len, actions.shape[1]), dtype=np.float32)
+    mask = np.zeros((len(windows), max_len), dtype=bool)
+    for row, (start, end, _) in enumerate(windows):
+        padded[row, : end - start] = actions[start:end]
+        mask[row, : end - start] = True
+    skills = np.array([skill for _, _, skill in windows])
+    with th.no_grad():
+        z, _ = library.model.encoder(th.from_numpy(padded), th.from_numpy(mask), th.from_numpy(skills))
+    decoded, progress = library.decode(skills, z.numpy())
     planned, stats = [], []
-    for segment in segments:
-        for start in range(segment.start, segment.end, max_len):
-            end = min(start + max_len, segment.end)
-            window = th.zeros(1, max_len, actions.shape[1])
-            window[0, : end - start] = th.as_tensor(actions[start:end])
-            mask = th.zeros(1, max_len, dtype=th.bool)
-            mask[0, : end - start] = True
-            with th.no_grad():
-                z, _ = library.model.encoder(window, mask, th.tensor([segment.skill]))
-            decoded, progress = library.decode(segment.skill, z.numpy()[0])
-            decoded = np.clip(decoded[0, : end - start], library.action_low, library.action_high)
-            error = decoded - actions[start:end]
-            planned.append(decoded)
-            stats.append({"abs_error": float(np.abs(error).mean()), "drift": float(np.abs(error.sum(0)).mean()),
-                          "predicted_length": library.skill_length(progress[0]), "length": end - start})
+    for row, (start, end, _) in enumerate(windows):
+        window = np.clip(decoded[row, : end - start], library.action_low, library.action_high)
+        error = window - actions[start:end]
+        planned.append(window)
+        stats.append({"abs_error": float(np.abs(error).mean()), "drift": float(np.abs(error.sum(0)).mean()),
+                      "predicted_length": library.skill_length(progress[row]), "length": end - start})
     return np.concatenate(planned).astype(np.float32), stats
 
 

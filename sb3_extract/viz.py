@@ -70,7 +70,6 @@ def _save(fig: Figure, path: str | os.PathLike, dpi: int = 110) -> Path:
     target = Path(path)
     if target.suffix.lower() != ".png":
         raise ValueError(f"Plots are written as PNG: give a path ending in .png, got {target}")
-    target.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(target) as handle:
         fig.savefig(handle, format="png", dpi=dpi, bbox_inches="tight")
     return target

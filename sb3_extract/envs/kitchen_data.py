@@ -25,13 +25,14 @@ Command line: ``python -m sb3_extract.envs.kitchen_data --episodes 20 --out /tmp
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing as mp
 import os
 import shutil
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, Union
 
@@ -281,20 +282,18 @@ def generate_kitchen_dataset(
     start = time.time()
     from tqdm.auto import tqdm
 
-    with tqdm(total=episodes, desc="scripted episodes", unit="ep", disable=not progress) as bar:
+    with contextlib.ExitStack() as stack:
+        episode_results: Iterator[dict[str, Any]]
         if workers == 1:
-            results = []
-            for job in jobs:
-                results.append(_episode_job(job))
-                bar.update()
+            episode_results = map(_episode_job, jobs)
         else:
-            with mp.get_context("spawn").Pool(min(workers, episodes)) as pool:
-                results = []
-                for res in pool.imap(_episode_job, jobs, chunksize=1):
-                    results.append(res)
-                    bar.update()
-                    if verbose and len(results) % 10 == 0:
-                        print(f"{len(results)}/{episodes} episodes, {time.time() - start:.0f} s", flush=True)
+            pool = stack.enter_context(mp.get_context("spawn").Pool(min(workers, episodes)))
+            episode_results = pool.imap(_episode_job, jobs, chunksize=1)
+        results = []
+        for res in tqdm(episode_results, total=episodes, desc="scripted episodes", unit="ep", disable=not progress):
+            results.append(res)
+            if verbose and len(results) % 10 == 0:
+                print(f"{len(results)}/{episodes} episodes, {time.time() - start:.0f} s", flush=True)
     elapsed = time.time() - start
     buffers = [
         EpisodeBuffer(

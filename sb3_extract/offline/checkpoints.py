@@ -15,7 +15,6 @@ import json
 import logging
 import os
 import re
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +27,6 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "CHECKPOINT_DIR",
-    "atomic_write_bytes",
     "check_output_dir",
     "jsonable",
     "list_checkpoints",
@@ -55,15 +53,11 @@ _RESUMABLE_FIELDS = {
 }
 
 
-# ------------------------------------------------------------------------------------------------ atomic files
-def atomic_write_bytes(path: Path, write: Callable[[Any], None]) -> None:
-    atomic_write(path, write)
-
-
+# ------------------------------------------------------------------------------------------------ JSON
 def write_json(path: Path, data: Any) -> None:
     """Write JSON to ``path`` atomically (temporary file, then rename)."""
     text = json.dumps(jsonable(data), indent=2, sort_keys=True).encode()
-    atomic_write_bytes(path, lambda handle: handle.write(text))
+    atomic_write(path, lambda handle: handle.write(text))
 
 
 def jsonable(value: Any) -> Any:
@@ -93,7 +87,7 @@ def list_checkpoints(out_dir: str | os.PathLike) -> list[Path]:
 
 def save_checkpoint(out_dir: Path, state: dict[str, Any], keep: int) -> Path:
     path = out_dir / CHECKPOINT_DIR / f"epoch_{state['epoch']:05d}.pt"
-    atomic_write_bytes(path, lambda handle: th.save(state, handle))
+    atomic_write(path, lambda handle: th.save(state, handle))
     for old in list_checkpoints(out_dir)[:-keep]:
         old.unlink(missing_ok=True)
     return path

@@ -434,11 +434,10 @@ class SkillClusterer:
     def save(self, path: str | Path) -> Path:
         """Write ``<path>.npz`` (centres) and ``<path>.json`` (config, fit info), each via a temporary name."""
         path = Path(path).with_suffix(".npz")
-        path.parent.mkdir(parents=True, exist_ok=True)
         arrays = self.to_arrays()
         meta = {"format": _FORMAT, "config": self.config.to_dict(), "fit_info": self.fit_info}
-        _atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
-        _atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta, indent=2).encode()))
+        atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
+        atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta, indent=2).encode()))
         return path
 
     @classmethod
@@ -448,10 +447,6 @@ class SkillClusterer:
             raise FileNotFoundError(f"No saved clusterer at {path} (written by SkillClusterer.save).")
         with np.load(path, allow_pickle=False) as data:
             return cls.from_arrays({k: data[k] for k in data.keys()})
-
-
-def _atomic_write(path: Path, write: Any) -> None:
-    atomic_write(path, write)
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -447,7 +447,6 @@ def load_r3m_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
 def save_r3m_checkpoint(convnet: ResNet, path: str | Path) -> Path:
     """Write ``convnet`` in R3M's checkpoint format (``{'r3m': {'module.convnet.<name>': tensor}}``), atomically."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     state = {"module.convnet." + k: v for k, v in convnet.state_dict().items()}
     with atomic_file(path) as handle:
         torch.save({"r3m": state}, handle)
@@ -613,7 +612,6 @@ def _split(flat: np.ndarray, lengths: Sequence[int]) -> list[np.ndarray]:
 
 
 def _write_cache(path: Path, flat: np.ndarray, lengths: Sequence[int], indices: Sequence[int], key: str, config: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path) as handle:
         np.savez(
             handle,

@@ -27,7 +27,7 @@ from sb3_extract.offline.cluster import ExtractionResult, Segment, SkillClustere
 EXTRACTION_FORMAT = "sb3-extract-extraction"
 EXTRACTION_VERSION = 1
 
-__all__ = ["atomic_folder", "load_extraction", "read_segments_csv", "save_extraction", "write_segments_csv"]
+__all__ = ["load_extraction", "read_segments_csv", "save_extraction", "write_segments_csv"]
 
 
 def write_segments_csv(path: Path, segments: list[Segment]) -> None:

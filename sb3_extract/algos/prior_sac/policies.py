@@ -90,6 +90,10 @@ class SkillDistribution:
     def detach(self) -> SkillDistribution:
         return SkillDistribution(self.logits.detach(), self.mean.detach(), self.log_std.detach(), self.z_max)
 
+    def skill_entropy(self) -> th.Tensor:
+        """``H(pi_d(.|s)) = -sum_d pi_d log pi_d`` (B,), in nats."""
+        return -(self.probs * th.log_softmax(self.logits, dim=-1)).sum(-1)
+
     def kl(self, prior: SkillDistribution) -> tuple[th.Tensor, th.Tensor]:
         """``KL(pi_d || p_d)`` (B,) and ``KL(pi_z(.|s,d) || p_z(.|s,d))`` for every skill (B, K), summed over z dims."""
         return (

@@ -432,7 +432,7 @@ class PriorSAC(OffPolicyAlgorithm):
             actor_losses.append(loss_pi.item())
             kl_skills.append(kl_skill.mean().item())
             kl_args.append(expected_kl_arg.mean().item())
-            entropies.append(th.distributions.Categorical(logits=dist.logits.detach()).entropy().mean().item())
+            entropies.append(dist.detach().skill_entropy().mean().item())
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
