@@ -12,10 +12,12 @@ the kitchen with the episode's own subtask order:
 
 It also prints the decoder's open-loop action error on those windows (mean ``|a_hat - a|`` per action dimension and
 the mean ``|sum_t (a_hat_t - a_t)|`` per window: the position-target drift, since kitchen actions are joint-velocity
-commands) and the predicted skill length against the window's::
+commands) and the predicted skill length against the window's. With ``--prior-episodes N`` it also runs the library's
+priors alone in the kitchen target task (``d ~ p_d(d|s)``, ``z ~ p_z(z|s,d)`` squashed as PriorSAC squashes it, and
+the priors' mode): the policy PriorSAC starts from, so the returns its exploration begins with::
 
     python benchmarks/skill_replay.py --library LIB --dataset DATASET --extraction EXTRACTION [--episodes 10]
-        [--robot-noise 0.01] [--json out.json]
+        [--prior-episodes 20] [--robot-noise 0.01] [--json out.json]
 
 ``DATASET`` is a kitchen Minari folder from ``sb3_extract.envs.kitchen_data`` (it records ``sim_state`` and
 ``subtask`` in its infos); ``EXTRACTION`` the folder ``sb3-extract extract`` wrote for it (``benchmarks/run.py``
@@ -126,17 +128,60 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
             "results": results}
 
 
+def prior_rollouts(library_path: str, episodes: int, max_episode_steps: int = 280, seed: int = 0) -> dict[str, Any]:
+    """Returns of the library's priors acting alone in the kitchen target task: sampled (``stochastic``) and their mode
+    (``deterministic``), ``episodes`` each; the skill sequences of the deterministic episodes come along."""
+    import gymnasium as gym
+    import torch as th
+
+    import sb3_extract
+    from sb3_extract.algos.prior_sac.policies import SkillPriorPair
+    from sb3_extract.envs.wrapper import SkillEnvWrapper
+    from sb3_extract.library import SkillLibrary
+
+    th.set_num_threads(1)
+    th.manual_seed(seed)
+    library = SkillLibrary.load(library_path, device="cpu")
+    priors = SkillPriorPair(library.model.skill_prior, library.model.arg_prior, library.z_max, trainable=False)
+    env = SkillEnvWrapper(gym.make(sb3_extract.KITCHEN_TARGET_ENV_ID, max_episode_steps=max_episode_steps), library)
+    out: dict[str, Any] = {"episodes": episodes}
+    try:
+        for mode in ("stochastic", "deterministic"):
+            returns, sequences = [], []
+            for episode in range(episodes):
+                obs, _ = env.reset(seed=seed + episode)
+                done, total, skills = False, 0.0, []
+                while not done:
+                    with th.no_grad():
+                        dist = priors(th.as_tensor(np.asarray(obs, dtype=np.float32))[None])
+                        skill, z = dist.sample() if mode == "stochastic" else dist.mode()
+                    skills.append(int(skill[0]))
+                    obs, reward, terminated, truncated, _ = env.step({"skill": skills[-1], "arg": z[0].numpy()})
+                    total += float(reward)
+                    done = terminated or truncated
+                returns.append(total)
+                sequences.append(skills)
+            out[mode] = {"mean": float(np.mean(returns)), "returns": returns}
+            if mode == "deterministic":
+                out[mode]["skills"] = sequences
+    finally:
+        env.close()
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--library", required=True, help="skill library folder")
     parser.add_argument("--dataset", required=True, help="kitchen Minari dataset folder")
     parser.add_argument("--extraction", required=True, help="extraction folder of that dataset")
     parser.add_argument("--episodes", type=int, default=10, help="episodes to replay")
+    parser.add_argument("--prior-episodes", type=int, default=0,
+                        help="also run the priors alone for this many episodes per mode (0: skip)")
     parser.add_argument("--robot-noise", type=float, default=0.01, help="robot_noise_ratio of the replay env")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args(argv)
-    if args.episodes < 1:
-        raise SystemExit("--episodes must be >= 1")
+    if args.episodes < 1 or args.prior_episodes < 0:
+        raise SystemExit("--episodes must be >= 1 and --prior-episodes >= 0")
     os.environ.setdefault("MUJOCO_GL", "egl")
     out = evaluate(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise)
     s = out["summary"]
@@ -144,6 +189,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{s['raw']:.2f}, skill reconstruction {s['skills']:.2f}; decoder open loop: |error| {s['abs_error']:.3f} "
           f"per action dim, drift {s['drift']:.2f} per window, length {s['predicted_length']:.1f} predicted vs "
           f"{s['length']:.1f}")
+    if args.prior_episodes:
+        out["priors"] = prior_rollouts(args.library, args.prior_episodes)
+        p = out["priors"]
+        print(f"priors alone, mean return over {p['episodes']} episodes: {p['stochastic']['mean']:.2f} sampled, "
+              f"{p['deterministic']['mean']:.2f} mode")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
     return 0

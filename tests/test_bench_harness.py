@@ -126,6 +126,14 @@ def test_sweep_report_and_resume(tmp_path):
         assert all(0 <= r[key] <= 4 for key in ("data", "raw", "skills"))
     summary = result["summary"]
     assert 1 <= summary["predicted_length"] <= 10 and 1 <= summary["length"] <= 10 and summary["abs_error"] > 0
+    # the priors alone, as PriorSAC starts: sampled and mode, reproducible per env seed
+    priors = replay.prior_rollouts(library, 2, max_episode_steps=25)
+    assert priors["episodes"] == 2
+    for mode in ("stochastic", "deterministic"):
+        assert len(priors[mode]["returns"]) == 2 and all(0 <= r <= 4 for r in priors[mode]["returns"])
+    skills = priors["deterministic"]["skills"]
+    assert all(seq and all(0 <= k < 2 for k in seq) for seq in skills)
+    assert replay.prior_rollouts(library, 2, max_episode_steps=25)["deterministic"]["skills"] == skills
 
 
 def _write(path: Path, rows: list[tuple]) -> None:
