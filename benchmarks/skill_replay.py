@@ -103,7 +103,8 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
     if len(by_episode) != dataset.total_episodes:
         raise ValueError(f"{extraction_path} labels {len(by_episode)} trajectories but {dataset_path} has "
                          f"{dataset.total_episodes} episodes: pass the extraction made from this dataset")
-    results, windows = [], []
+    results: list[dict[str, Any]] = []
+    windows: list[dict[str, float]] = []
     for index, episode in enumerate(dataset.iterate_episodes()):
         if len(results) == episodes:
             break
