@@ -130,21 +130,22 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
 
 
 def prior_rollouts(library_path: str, episodes: int, max_episode_steps: int = 280, seed: int = 0) -> dict[str, Any]:
-    """Returns of the library's priors acting alone in the kitchen target task: sampled (``stochastic``) and their mode
-    (``deterministic``), ``episodes`` each; the skill sequences of the deterministic episodes come along."""
+    """Returns of the library's priors acting alone in the kitchen target task (``SkillPolicy.predict_prior``): sampled
+    (``stochastic``) and their mode (``deterministic``), ``episodes`` each; the skill sequences of the deterministic
+    episodes come along."""
     import gymnasium as gym
     import torch as th
 
     import sb3_extract
-    from sb3_extract.algos.prior_sac.policies import SkillPriorPair
+    from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
     from sb3_extract.envs.wrapper import SkillEnvWrapper
     from sb3_extract.library import SkillLibrary
 
     th.set_num_threads(1)
-    th.manual_seed(seed)
     library = SkillLibrary.load(library_path, device="cpu")
-    priors = SkillPriorPair(library.model.skill_prior, library.model.arg_prior, library.z_max, trainable=False)
     env = SkillEnvWrapper(gym.make(sb3_extract.KITCHEN_TARGET_ENV_ID, max_episode_steps=max_episode_steps), library)
+    policy = SkillPolicy(env.observation_space, skill_storage_space(library), lambda _: 0.0, library=library)
+    th.manual_seed(seed)
     out: dict[str, Any] = {"episodes": episodes}
     try:
         for mode in ("stochastic", "deterministic"):
@@ -153,11 +154,9 @@ def prior_rollouts(library_path: str, episodes: int, max_episode_steps: int = 28
                 obs, _ = env.reset(seed=seed + episode)
                 done, total, skills = False, 0.0, []
                 while not done:
-                    with th.no_grad():
-                        dist = priors(th.as_tensor(np.asarray(obs, dtype=np.float32))[None])
-                        skill, z = dist.sample() if mode == "stochastic" else dist.mode()
-                    skills.append(int(skill[0]))
-                    obs, reward, terminated, truncated, _ = env.step({"skill": skills[-1], "arg": z[0].numpy()})
+                    action = policy.predict_prior(obs[None], deterministic=mode == "deterministic")[0]
+                    skills.append(int(action[0]))
+                    obs, reward, terminated, truncated, _ = env.step(action)
                     total += float(reward)
                     done = terminated or truncated
                 returns.append(total)

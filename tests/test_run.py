@@ -168,6 +168,16 @@ def test_policy_starts_as_the_prior_and_priors_stay_frozen():
     assert not any(p.requires_grad for p in model.policy.prior.parameters())
 
 
+def test_predict_prior_mode_is_the_untrained_policy():
+    env = skill_env()
+    model = PriorSAC("SkillPolicy", env, seed=0, **FAST)
+    obs = np.stack([env.reset(seed=i)[0] for i in range(4)])
+    mode = model.policy.predict_prior(obs, deterministic=True)
+    np.testing.assert_allclose(mode, model.predict(obs, deterministic=True)[0], atol=1e-6)
+    np.testing.assert_array_equal(mode, model.policy.predict_prior(obs, deterministic=True))
+    assert mode.shape == (4, 1 + env.library.z_dim) and np.all(np.abs(mode[:, 1:]) < env.library.z_max)
+
+
 def test_critic_per_skill_matches_one_argument_per_call():
     env = skill_env()
     critic = PriorSAC("SkillPolicy", env, seed=0, **FAST).critic

@@ -92,7 +92,8 @@ class SkillDistribution:
 
     def skill_entropy(self) -> th.Tensor:
         """``H(pi_d(.|s)) = -sum_d pi_d log pi_d`` (B,), in nats."""
-        return -(self.probs * th.log_softmax(self.logits, dim=-1)).sum(-1)
+        log_probs = th.log_softmax(self.logits, dim=-1)
+        return -(log_probs.exp() * log_probs).sum(-1)
 
     def kl(self, prior: SkillDistribution) -> tuple[th.Tensor, th.Tensor]:
         """``KL(pi_d || p_d)`` (B,) and ``KL(pi_z(.|s,d) || p_z(.|s,d))`` for every skill (B, K), summed over z dims."""
@@ -325,15 +326,17 @@ class SkillPolicy(BasePolicy):
         skills, z = dist.mode() if deterministic else dist.sample()
         return self.to_flat(skills, z)
 
-    def predict_prior(self, observation: np.ndarray | dict[str, np.ndarray]) -> np.ndarray:
-        """Sample flat actions from the frozen PRIORS ``p_d(d|s) p_z(z|s,d)`` (the warm-up policy).
+    def predict_prior(self, observation: np.ndarray | dict[str, np.ndarray], deterministic: bool = False) -> np.ndarray:
+        """Flat actions from the frozen PRIORS ``p_d(d|s) p_z(z|s,d)``: sampled (the warm-up policy) or their mode.
 
         :param observation: a batch of observations (n_envs, ...) as a VecEnv returns them
+        :param deterministic: the most likely skill and the squashed mean of its argument instead of a sample
         :return: flat actions (n_envs, 1 + Z)
         """
         obs_tensor, _ = self.obs_to_tensor(observation)
         with th.no_grad():
-            skills, z = self.prior(obs_tensor).sample()
+            dist = self.prior(obs_tensor)
+            skills, z = dist.mode() if deterministic else dist.sample()
         return self.to_flat(skills, z).cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[misc]
 
 
