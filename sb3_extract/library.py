@@ -53,7 +53,8 @@ class SkillLibrary:
     :param action_high: upper bound of that action space
     :param progress_threshold: a skill stops once its predicted progress reaches this value
     :param max_skill_len: a skill stops after this many low-level steps (at most ``model.config.max_len``)
-    :param z_max: skill arguments live in ``[-z_max, z_max]`` (the policy squashes them there)
+    :param z_max: skill arguments live in ``[-z_max, z_max]`` (the policy squashes them there); must equal the model's
+        ``arg_bound`` when it has one (the decoder was trained on arguments squashed to that bound)
     :param embedder: description of the embedder used for skill extraction (JSON-able)
     :param env_id: id of the environment the data came from, if known
     :param clustering: arrays of the fitted clustering model (see ``sb3_extract.offline.cluster``)
@@ -65,7 +66,7 @@ class SkillLibrary:
         model: SkillModel,
         action_low: np.ndarray | list[float],
         action_high: np.ndarray | list[float],
-        progress_threshold: float = 0.9,
+        progress_threshold: float = 1.0,
         max_skill_len: int | None = None,
         z_max: float = 2.0,
         embedder: dict[str, Any] | None = None,
@@ -87,6 +88,11 @@ class SkillLibrary:
             raise ValueError(f"max_skill_len must be in [1, {self.config.max_len}], got {self.max_skill_len}")
         self.progress_threshold = float(progress_threshold)
         self.z_max = float(z_max)
+        if self.config.arg_bound is not None and not np.isclose(self.z_max, self.config.arg_bound):
+            raise ValueError(
+                f"z_max={self.z_max} differs from the model's arg_bound={self.config.arg_bound}: the decoder was trained "
+                "on arguments squashed to [-arg_bound, arg_bound], and the RL policy squashes to [-z_max, z_max]"
+            )
         self.embedder = dict(embedder or {})
         self.env_id = env_id
         self.clustering = clustering

@@ -4,7 +4,14 @@ For a segment of skill ``d`` with actions ``a_1..a_T`` starting in state ``s_1``
 
 * argument encoder ``q(z | a_1..a_T, d)`` (LSTM), ``z`` in ``R^{z_dim}``;
 * LSTM decoder ``p(a_t, l_t | z, d)`` predicting the action and the progress ``l_t = t / T`` (optionally
-  autoregressive, ``p(a_t, l_t | z, d, a_{<t})`` with teacher forcing);
+  autoregressive, ``p(a_t, l_t | z, d, \\hat a_{<t})``). By default it is trained **free-running**, exactly as
+  :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper` runs it: each step's input is the decoder's own previous
+  action (``decoder_training="free_running"``, as the authors' code); ``"teacher_forcing"`` feeds the recorded
+  previous action instead (our 0.1 default, which suffers from exposure bias when the skill is executed);
+* one argument space for pretraining and RL: the encoder's Gaussian lives over ``u`` and the decoder receives
+  ``z = b \\tanh(u / b)`` (``arg_bound = b``, the library's ``z_max``), the same squashing the RL policy applies
+  to its own Gaussian over ``u``, so the policy initialised from the argument prior is the prior in the decoder's
+  ``z``-space;
 * skill prior ``p_d(d | s_1)`` (categorical) and argument prior ``p_z(z | s_1, d)`` (one diagonal Gaussian per skill).
 
 The loss (all terms masked so that padding never enters):
@@ -15,7 +22,8 @@ The loss (all terms masked so that padding never enters):
         + \\beta\\, KL(q(z|a,d) \\| N(0, I)) - \\sum_k \\tilde y_k \\log p_d(k | s_1) - \\log p_z(\\bar z | s_1, d),
     \\qquad \\tilde y = (1 - \\epsilon)\\, \\mathrm{onehot}(d) + \\epsilon / K
 
-where ``\\bar z`` is a stop-gradient sample of ``q`` and ``\\epsilon`` the skill prior's label smoothing
+where ``\\hat a`` is the decoder's output (free-running), ``\\bar z`` a stop-gradient sample of ``q`` (over ``u``
+when ``arg_bound`` is set), and ``\\epsilon`` the skill prior's label smoothing
 (``skill_prior_smoothing``; 0 gives the paper's ``-\\log p_d(d | s_1)``). ``n_skills=1``, ``use_progress=False`` and
 a fixed segment length give the SPiRL baseline with the same machinery.
 """
@@ -34,6 +42,9 @@ from sb3_extract.nets import ObsEncoder, ObsSpec, TensorObs, mlp
 
 LOG_STD_MIN = -5.0
 LOG_STD_MAX = 2.0
+DECODER_TRAINING_MODES = ("free_running", "teacher_forcing")
+#: values of fields added after format 0.1, for library configs written before them (those were trained this way)
+LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {"decoder_training": "teacher_forcing", "arg_bound": None}
 
 
 @dataclass(frozen=True)
@@ -68,7 +79,15 @@ class SkillModelConfig:
     use_progress: bool = True
     """Predict the progress l_t = t / T and stop skills on it (False: fixed-length skills, as SPiRL)."""
     autoregressive: bool = True
-    """Feed the previous action to the decoder (teacher forcing in training; see ``PretrainConfig.autoregressive``)."""
+    """Feed the decoder's previous action back as its next input (see ``decoder_training``)."""
+    decoder_training: str = "free_running"
+    """How an autoregressive decoder is trained: ``"free_running"`` (its own previous outputs are its inputs, exactly
+    as it is executed; the authors' code) or ``"teacher_forcing"`` (the recorded previous actions; prone to exposure
+    bias when run open loop). Irrelevant when ``autoregressive=False``."""
+    arg_bound: float | None = 2.0
+    """Squash the encoder's sample ``u`` to ``z = b tanh(u / b)`` before decoding (``b`` = this value, which must equal
+    the library's ``z_max``): the RL policy squashes its Gaussian the same way, so pretraining and RL share one
+    argument space. ``None``: the decoder sees the raw Gaussian sample (libraries written before this option)."""
     cond_dim: int = 0
     """Size of an optional conditioning vector (e.g. a language embedding) given to encoder and decoder."""
     extra: dict[str, Any] = field(default_factory=dict)
@@ -82,17 +101,28 @@ class SkillModelConfig:
             raise ValueError(f"SkillModelConfig.cond_dim must be >= 0, got {self.cond_dim}")
         if not 0.0 <= self.skill_prior_smoothing < 1.0:
             raise ValueError(f"SkillModelConfig.skill_prior_smoothing must be in [0, 1), got {self.skill_prior_smoothing}")
+        if self.decoder_training not in DECODER_TRAINING_MODES:
+            raise ValueError(
+                f"SkillModelConfig.decoder_training must be one of {DECODER_TRAINING_MODES}, got {self.decoder_training!r}"
+            )
+        if self.arg_bound is not None and not self.arg_bound > 0:
+            raise ValueError(f"SkillModelConfig.arg_bound must be > 0 or None, got {self.arg_bound}")
+
+    def squash(self, u: th.Tensor) -> th.Tensor:
+        """``z = b tanh(u / b)`` with ``b = arg_bound`` (the identity when ``arg_bound`` is None)."""
+        return u if self.arg_bound is None else self.arg_bound * th.tanh(u / self.arg_bound)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SkillModelConfig:
+        """Config from saved metadata; fields written before they existed take :data:`LEGACY_CONFIG_DEFAULTS`."""
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"Unknown SkillModelConfig keys {unknown}; known keys are {sorted(known)}")
-        return cls(**data)
+        return cls(**{**LEGACY_CONFIG_DEFAULTS, **data})
 
 
 def gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor) -> th.Tensor:
@@ -162,10 +192,13 @@ class ArgumentEncoder(nn.Module):
         if self.config.cond_dim:
             assert cond is not None, "this skill model is conditioned: pass cond"
             inputs.append(cond[:, None].expand(batch, steps, -1))
-        lengths = mask.sum(dim=1).clamp(min=1).cpu()
-        packed = nn.utils.rnn.pack_padded_sequence(th.cat(inputs, dim=-1), lengths, batch_first=True, enforce_sorted=False)
-        _, (hidden, _) = self.lstm(packed)
-        mean, log_std = self.head(hidden[-1]).chunk(2, dim=-1)
+        # The LSTM is causal and valid steps come first, so its output at step length - 1 is the hidden state after
+        # the last valid action: exactly what a packed sequence gives, without the packed backward pass, which
+        # zero-fills the whole packed batch once per time step (~5x slower training on CPU).
+        out, _ = self.lstm(th.cat(inputs, dim=-1))
+        last = (mask.sum(dim=1).clamp(min=1) - 1).to(out.device)
+        hidden = out[th.arange(batch, device=out.device), last]
+        mean, log_std = self.head(hidden).chunk(2, dim=-1)
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
 
@@ -188,57 +221,67 @@ class SkillDecoder(nn.Module):
         return th.cat(parts, dim=-1)
 
     def forward(
-        self, z: th.Tensor, skill: th.Tensor, actions: th.Tensor, cond: th.Tensor | None = None
+        self,
+        z: th.Tensor,
+        skill: th.Tensor,
+        steps: int,
+        cond: th.Tensor | None = None,
+        teacher_actions: th.Tensor | None = None,
     ) -> tuple[th.Tensor, th.Tensor]:
-        """Teacher-forced pass over a whole (padded) sequence in one LSTM call.
+        """Decode ``steps`` actions of each skill, differentiably.
 
-        :param actions: (B, T, A) target actions (their previous step is fed when autoregressive)
-        :return: predicted actions (B, T, A) and progress (B, T)
+        Free-running (``teacher_actions=None``): each step of an autoregressive decoder gets its own previous output,
+        exactly as :meth:`rollout` executes it. With ``teacher_actions`` (B, steps, A) it gets the recorded previous
+        action instead (teacher forcing), in one LSTM call.
+
+        :return: predicted actions (B, steps, A) and progress (B, steps)
         """
-        batch, steps, _ = actions.shape
-        inputs = self._static_inputs(z, skill, cond)[:, None].expand(batch, steps, -1)
-        if self.config.autoregressive:
-            previous = th.cat([th.zeros_like(actions[:, :1]), actions[:, :-1]], dim=1)
-            inputs = th.cat([inputs, previous], dim=-1)
-        out, _ = self.lstm(inputs)
-        return self.action_head(out), self.progress_head(out).squeeze(-1)
+        static = self._static_inputs(z, skill, cond)[:, None]
+        if not self.config.autoregressive:
+            out, _ = self.lstm(static.expand(-1, steps, -1))
+            return self.action_head(out), self.progress_head(out).squeeze(-1)
+        if teacher_actions is not None:
+            if teacher_actions.shape[1] != steps:
+                raise ValueError(f"teacher_actions must have {steps} steps, got shape {tuple(teacher_actions.shape)}")
+            previous = th.cat([th.zeros_like(teacher_actions[:, :1]), teacher_actions[:, :-1]], dim=1)
+            out, _ = self.lstm(th.cat([static.expand(-1, steps, -1), previous], dim=-1))
+            return self.action_head(out), self.progress_head(out).squeeze(-1)
+        return self._free_run(static[:, 0], steps)
+
+    def _free_run(self, static: th.Tensor, steps: int) -> tuple[th.Tensor, th.Tensor]:
+        # The LSTM cell written out with its own weights. The input that does not change over the skill (z, d,
+        # cond) is projected once, and the fed-back action a_{t-1} = W_a h_{t-1} + b_a is folded into the recurrent
+        # weights: W_prev a_{t-1} + W_hh h_{t-1} = (W_hh + W_prev W_a) h_{t-1} + W_prev b_a. Each step is then one
+        # matrix product, and all actions come from the stacked hidden states at the end (~2x faster to train).
+        # Training and execution both run this code, so what is trained is exactly what is executed.
+        weight_ih, weight_hh, bias_ih, bias_hh = self.lstm.all_weights[0]
+        n_static = static.shape[-1]
+        w_static, w_prev = weight_ih[:, :n_static], weight_ih[:, n_static:]
+        static_gates = F.linear(static, w_static, bias_ih + bias_hh)
+        recurrent = weight_hh + w_prev @ self.action_head.weight
+        later_gates = static_gates + w_prev @ self.action_head.bias
+        hidden = static.new_zeros(static.shape[0], self.config.hidden_dim)
+        cell = th.zeros_like(hidden)
+        hiddens = []
+        for step in range(steps):
+            # the first step's previous action and hidden state are zero
+            gates = static_gates if step == 0 else later_gates + F.linear(hidden, recurrent)
+            in_gate, forget_gate, cell_gate, out_gate = gates.chunk(4, dim=-1)
+            cell = th.sigmoid(forget_gate) * cell + th.sigmoid(in_gate) * th.tanh(cell_gate)
+            hidden = th.sigmoid(out_gate) * th.tanh(cell)
+            hiddens.append(hidden)
+        stacked = th.stack(hiddens, dim=1)
+        return self.action_head(stacked), self.progress_head(stacked).squeeze(-1)
 
     @th.no_grad()
     def rollout(
         self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, steps: int | None = None
     ) -> tuple[th.Tensor, th.Tensor]:
-        """Open-loop decoding of a whole skill (``steps`` defaults to ``max_len``).
+        """Open-loop decoding of whole skills as they are executed (``steps`` defaults to ``max_len``).
 
         :return: actions (B, steps, A) and progress (B, steps)
         """
-        steps = steps or self.config.max_len
-        static = self._static_inputs(z, skill, cond)[:, None]
-        if not self.config.autoregressive:
-            out, _ = self.lstm(static.expand(-1, steps, -1))
-            return self.action_head(out), self.progress_head(out).squeeze(-1)
-        # One LSTM cell step per action, written out with the LSTM's own weights: the part of the input that does
-        # not change over the skill (z, d, cond) is projected once, which makes decoding ~3x cheaper than
-        # calling nn.LSTM step by step.
-        weight_ih, weight_hh, bias_ih, bias_hh = self.lstm.all_weights[0]
-        bias = bias_ih + bias_hh
-        n_static = static.shape[-1]
-        w_static, w_prev = weight_ih[:, :n_static], weight_ih[:, n_static:]
-        static_gates = F.linear(static[:, 0], w_static, bias)
-        batch = z.shape[0]
-        hidden = th.zeros(batch, self.config.hidden_dim, device=z.device)
-        cell = th.zeros_like(hidden)
-        previous = th.zeros(batch, self.config.action_dim, device=z.device)
-        actions, hiddens = [], []
-        for _ in range(steps):
-            gates = static_gates + F.linear(previous, w_prev) + F.linear(hidden, weight_hh)
-            in_gate, forget_gate, cell_gate, out_gate = gates.chunk(4, dim=-1)
-            cell = th.sigmoid(forget_gate) * cell + th.sigmoid(in_gate) * th.tanh(cell_gate)
-            hidden = th.sigmoid(out_gate) * th.tanh(cell)
-            previous = self.action_head(hidden)
-            actions.append(previous)
-            hiddens.append(hidden)
-        progress = self.progress_head(th.stack(hiddens, dim=1)).squeeze(-1)
-        return th.stack(actions, dim=1), progress
+        return self(z, skill, steps or self.config.max_len, cond)
 
 
 class SkillModel(nn.Module):
@@ -255,6 +298,32 @@ class SkillModel(nn.Module):
     def decode(self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
         """Decode whole skills at once: actions (B, max_len, A) and predicted progress (B, max_len)."""
         return self.decoder.rollout(z, skill, cond)
+
+    @th.no_grad()
+    def encode(
+        self, actions: th.Tensor, mask: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None
+    ) -> th.Tensor:
+        """The argument of recorded action windows in the decoder's (and the RL policy's) space: ``squash(mean_q)``.
+
+        Shapes as in :meth:`ArgumentEncoder.forward`; returns (B, z_dim).
+        """
+        mean, _ = self.encoder(actions, mask, skill, cond)
+        return self.config.squash(mean)
+
+    @th.no_grad()
+    def rollout_error(self, batch: dict[str, Any]) -> th.Tensor:
+        """Open-loop reconstruction error as the skills are executed: ``||a - rollout(encode(a))||^2`` per valid step.
+
+        The argument is the encoder's mean (no sampling) and the decoder runs free, whatever ``decoder_training``
+        is, so this measures what :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper` would execute. Batch as in
+        :meth:`loss`; returns a scalar.
+        """
+        actions, mask, skill = batch["actions"], batch["mask"], batch["skill"]
+        cond = batch.get("cond")
+        z = self.encode(actions, mask, skill, cond)
+        predicted, _ = self.decoder(z, skill, actions.shape[1], cond)
+        weights = mask.float()
+        return (((predicted - actions) ** 2).sum(-1) * weights).sum() / weights.sum().clamp(min=1.0)
 
     def loss(self, batch: dict[str, Any]) -> dict[str, th.Tensor]:
         """Named losses of one batch, and their weighted sum under ``"total"``.
@@ -274,8 +343,9 @@ class SkillModel(nn.Module):
         n_valid = mask.sum().clamp(min=1.0)
 
         mean, log_std = self.encoder(actions, batch["mask"], skill, cond)
-        z = mean + log_std.exp() * th.randn_like(mean)  # reparameterised sample
-        pred_actions, pred_progress = self.decoder(z, skill, actions, cond)
+        u = mean + log_std.exp() * th.randn_like(mean)  # reparameterised sample
+        teacher = actions if self.config.decoder_training == "teacher_forcing" else None
+        pred_actions, pred_progress = self.decoder(self.config.squash(u), skill, actions.shape[1], cond, teacher)
 
         recon = (((pred_actions - actions) ** 2).sum(-1) * mask).sum() / n_valid
         if self.config.use_progress:
@@ -287,7 +357,8 @@ class SkillModel(nn.Module):
         skill_prior = F.cross_entropy(self.skill_prior(batch["obs"]), skill, label_smoothing=self.config.skill_prior_smoothing)
         prior_mean, prior_log_std = self.arg_prior(batch["obs"])
         rows = th.arange(skill.shape[0], device=skill.device)
-        arg_prior = -gaussian_log_prob(z.detach(), prior_mean[rows, skill], prior_log_std[rows, skill]).mean()
+        # the prior models u, as the RL policy's Gaussian does (both are squashed the same way)
+        arg_prior = -gaussian_log_prob(u.detach(), prior_mean[rows, skill], prior_log_std[rows, skill]).mean()
 
         total = recon + progress + self.config.beta * kl + skill_prior + arg_prior
         return {

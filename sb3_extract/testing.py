@@ -23,7 +23,7 @@ def make_tiny_library(
     seed: int = 0,
     hidden_dim: int = 16,
     use_progress: bool = True,
-    progress_threshold: float = 0.9,
+    progress_threshold: float = 1.0,
     **config_kwargs: Any,
 ) -> SkillLibrary:
     """A library with random-initialised small networks matching the given spaces."""

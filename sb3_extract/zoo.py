@@ -297,7 +297,7 @@ def check_env_wrappers(
             ) from error
         except ValueError as error:
             raise ZooConfigError(f"{where}: the skill library {shown} cannot be loaded: {error}") from error
-        if algo == ALGO and hyperparams.get("smdp", True):
+        if algo == ALGO and hyperparams.get("smdp", False):
             wrapper_gamma = float(kwargs.get("gamma", 0.99))
             algo_gamma = float(hyperparams.get("gamma", 0.99))
             if abs(wrapper_gamma - algo_gamma) > 1e-12:

@@ -93,7 +93,7 @@ def test_spirl_library_and_prior_sac(tmp_path):
     model.learn(150)
     assert model.num_timesteps >= 150 and model.num_timesteps % 10 == 0  # env steps, 10 per decision
     assert float(model.log_alpha_z.detach()) != start
-    assert model.target_kl == 5.0
+    assert model.target_kl == 0.5 and model.kl_reduction == "mean"  # 5 summed over 10 dims
 
 
 def test_spirl_rejects_progress_head(tmp_path):

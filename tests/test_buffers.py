@@ -43,10 +43,10 @@ def fill(buffer, n_transitions: int, n_envs: int, dict_obs: bool = False):
 def test_smdp_discounts_by_hand(n_envs, dict_obs):
     if dict_obs:
         buffer = DictSkillReplayBuffer(
-            50, spaces.Dict({"x": OBS_SPACE}), ACTION_SPACE, device="cpu", n_envs=n_envs, gamma=GAMMA
+            50, spaces.Dict({"x": OBS_SPACE}), ACTION_SPACE, device="cpu", n_envs=n_envs, gamma=GAMMA, smdp=True
         )
     else:
-        buffer = SkillReplayBuffer(50, OBS_SPACE, ACTION_SPACE, device="cpu", n_envs=n_envs, gamma=GAMMA)
+        buffer = SkillReplayBuffer(50, OBS_SPACE, ACTION_SPACE, device="cpu", n_envs=n_envs, gamma=GAMMA, smdp=True)
     expected = fill(buffer, 6, n_envs, dict_obs)
     samples = buffer.sample(200)
     assert samples.discounts is not None and samples.discounts.shape == (200, 1)
@@ -65,8 +65,10 @@ def test_smdp_discounts_by_hand(n_envs, dict_obs):
     assert expected[2][2] == pytest.approx(1 + 0.9 + 0.81)  # env 0, step 2: tau = 3
 
 
-def test_plain_discount_when_not_smdp():
-    buffer = SkillReplayBuffer(10, OBS_SPACE, ACTION_SPACE, device="cpu", gamma=GAMMA, smdp=False)
+def test_plain_discount_per_decision_by_default():
+    # the authors' discount: gamma per decision and the plain reward sum of the skill
+    buffer = SkillReplayBuffer(10, OBS_SPACE, ACTION_SPACE, device="cpu", gamma=GAMMA)
+    assert buffer.smdp is False
     expected = fill(buffer, 6, 1)
     samples = buffer.sample(50)
     assert th.allclose(samples.discounts, th.full((50, 1), GAMMA))
@@ -83,7 +85,7 @@ def test_timeouts_kept_terminal_when_not_handled():
 
 
 def test_missing_skill_info_is_an_error():
-    buffer = SkillReplayBuffer(10, OBS_SPACE, ACTION_SPACE, device="cpu", gamma=GAMMA)
+    buffer = SkillReplayBuffer(10, OBS_SPACE, ACTION_SPACE, device="cpu", gamma=GAMMA, smdp=True)
     with pytest.raises(ValueError, match="SkillEnvWrapper"):
         buffer.add(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 2)), np.zeros(1), np.zeros(1), [{}])
     with pytest.raises(ValueError, match="gamma"):

@@ -120,7 +120,10 @@ def test_pickled_weights_rejected(library, tmp_path):
 
 
 def test_skill_length_uses_progress_threshold(library):
-    assert library.skill_length(np.array([0.1, 0.5, 0.95, 0.99, 1.0, 1.0])) == 3
+    # default threshold 1.0 (the authors'): the first step whose predicted progress reaches 1
+    assert library.progress_threshold == 1.0
+    assert library.skill_length(np.array([0.1, 0.5, 0.95, 0.99, 1.0, 1.0])) == 5
+    assert library.skill_length(np.array([0.1, 0.5, 0.95, 0.99, 1.0, 1.0]), threshold=0.9) == 3
     assert library.skill_length(np.zeros(6)) == 6
 
 

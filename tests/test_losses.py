@@ -50,6 +50,25 @@ def test_gaussian_kl_is_summed_over_dims():
     assert gaussian_kl(batch, batch, batch, batch).shape == (3, 2)
 
 
+def test_mean_reduction_by_hand():
+    # the authors' scale: the per-category / per-dimension KL terms averaged, K = 2 and Z = 2 here
+    categorical = 0.75 * math.log(1.5) + 0.25 * math.log(0.5)
+    assert categorical_kl(PI_LOGITS, PRIOR_LOGITS, "mean").item() == pytest.approx(categorical / 2, abs=1e-6)
+    mean_q = th.tensor([[1.0, 0.0]])
+    log_std_q = th.tensor([[0.0, math.log(2.0)]])
+    zeros = th.zeros(1, 2)
+    assert gaussian_kl(mean_q, log_std_q, zeros, zeros, "mean").item() == pytest.approx((2.0 - math.log(2.0)) / 2, abs=1e-6)
+    # alpha * mean-KL == (alpha / K) * sum-KL: the same soft value
+    q_values, kl_arg_terms = th.tensor([[2.0, -1.0]]), (th.randn(1, 2, 3), th.randn(1, 2, 3).clamp(-1, 1))
+    kl_sum = gaussian_kl(kl_arg_terms[0], kl_arg_terms[1], zeros[:, :, None].expand(1, 2, 3), zeros[:, :, None].expand(1, 2, 3))
+    kl_mean = gaussian_kl(*kl_arg_terms, zeros[:, :, None].expand(1, 2, 3), zeros[:, :, None].expand(1, 2, 3), "mean")
+    v_mean = soft_skill_value(PI_LOGITS, q_values, kl_mean, categorical_kl(PI_LOGITS, PRIOR_LOGITS, "mean"), 0.1, 0.01)
+    v_sum = soft_skill_value(PI_LOGITS, q_values, kl_sum, categorical_kl(PI_LOGITS, PRIOR_LOGITS), 0.1 / 2, 0.01 / 3)
+    assert th.allclose(v_mean, v_sum, atol=1e-6)
+    with pytest.raises(ValueError, match="reduction"):
+        categorical_kl(PI_LOGITS, PRIOR_LOGITS, "batchmean")
+
+
 def test_soft_value_and_actor_loss_by_hand():
     q_values = th.tensor([[2.0, -1.0]])
     kl_arg = th.tensor([[1.0, 3.0]])

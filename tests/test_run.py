@@ -75,7 +75,8 @@ def test_learn_with_two_envs(tmp_path, vec_env_cls):
     "kwargs",
     [
         dict(per_skill_args=False),
-        dict(smdp=False),
+        dict(smdp=True),
+        dict(kl_reduction="sum"),
         dict(alpha_z="auto_0.5", target_kl=0.5),
         dict(alpha_d=0.0, alpha_z=0.0, train_freq=(1, "episode"), gradient_steps=-1),
     ],
@@ -178,9 +179,31 @@ def test_predict_prior_mode_is_the_untrained_policy():
     assert mode.shape == (4, 1 + env.library.z_dim) and np.all(np.abs(mode[:, 1:]) < env.library.z_max)
 
 
-def test_critic_per_skill_matches_one_argument_per_call():
+def test_kl_mean_is_the_sum_with_alphas_over_k_and_z():
+    # alpha * mean-KL == (alpha / K) * sum-KL (skills) and (alpha / Z) * sum-KL (arguments): identical updates
+    params = []
+    for reduction, alpha_d, alpha_z in (("mean", 0.3, 0.2), ("sum", 0.3 / 3, 0.2 / 2)):
+        model = PriorSAC("SkillPolicy", skill_env(), seed=0, **FAST, kl_reduction=reduction, alpha_d=alpha_d,
+                         alpha_z=alpha_z, overlap_updates=False)
+        params.append(th.cat([p.detach().flatten() for p in model.actor.parameters()]))
+        model.learn(150)
+        params.append(th.cat([p.detach().flatten() for p in model.actor.parameters()]))
+    assert not th.allclose(params[0], params[1])  # the actor did move
+    assert th.allclose(params[1], params[3], atol=1e-5)
+
+
+def test_authors_defaults():
+    model = PriorSAC("SkillPolicy", skill_env(), seed=0)
+    assert model.kl_reduction == "mean" and model.smdp is False and model.replay_buffer.smdp is False
+    assert model.policy.net_arch == [256] * 5 and model.policy.arg_layer == 0
+    assert model.learning_starts == 1000
+
+
+@pytest.mark.parametrize("arg_layer", [0, 1])
+def test_critic_per_skill_matches_one_argument_per_call(arg_layer):
     env = skill_env()
-    critic = PriorSAC("SkillPolicy", env, seed=0, **FAST).critic
+    fast = {**FAST, "policy_kwargs": dict(net_arch=[32, 32], arg_layer=arg_layer)}
+    critic = PriorSAC("SkillPolicy", env, seed=0, **fast).critic
     obs = th.as_tensor(np.stack([env.reset(seed=i)[0] for i in range(4)]))
     z = th.randn(4, 3, 2)
     per_skill = critic.per_skill(obs, z)
@@ -243,8 +266,8 @@ def test_clear_errors():
     with pytest.raises(ValueError, match="SkillEnvWrapper"):
         PriorSAC("SkillPolicy", plain)
     with pytest.raises(ValueError, match="gamma"):
-        PriorSAC("SkillPolicy", skill_env(gamma=0.9), gamma=0.99)
-    PriorSAC("SkillPolicy", skill_env(gamma=0.9), gamma=0.99, smdp=False)  # plain discounting ignores it
+        PriorSAC("SkillPolicy", skill_env(gamma=0.9), gamma=0.99, smdp=True)
+    PriorSAC("SkillPolicy", skill_env(gamma=0.9), gamma=0.99)  # the default per-decision discounting ignores it
     env = skill_env()
     other = make_tiny_library(env.observation_space, env.env.action_space, n_skills=4)
     with pytest.raises(ValueError, match="4 skills"):
@@ -253,6 +276,10 @@ def test_clear_errors():
         PriorSAC("SkillPolicy", env, action_noise=object())
     with pytest.raises(ValueError, match="alpha_z"):
         PriorSAC("SkillPolicy", env, alpha_z="fixed")
+    with pytest.raises(ValueError, match="kl_reduction"):
+        PriorSAC("SkillPolicy", env, kl_reduction="batchmean")
+    with pytest.raises(ValueError, match="arg_layer"):
+        PriorSAC("SkillPolicy", env, policy_kwargs=dict(net_arch=[32, 32], arg_layer=2))
 
 
 class FirstActionEnv(gym.Env):

@@ -84,9 +84,9 @@ def test_in_memory_library_needs_library_on_load(tmp_path):
 
 def test_load_checks_the_env(tmp_path, library_path):
     env = SkillEnvWrapper(Monitor(PointGoalEnv(max_steps=30)), library_path, gamma=0.95)
-    model = PriorSAC("SkillPolicy", env, seed=0, gamma=0.95, **FAST)
+    model = PriorSAC("SkillPolicy", env, seed=0, gamma=0.95, smdp=True, **FAST)
     model.save(tmp_path / "model.zip")
-    # the saved gamma (0.95) is checked against the wrapper's, not the default
+    # under semi-MDP discounting the saved gamma (0.95) is checked against the wrapper's, not the default
     PriorSAC.load(tmp_path / "model.zip", env=env, device="cpu")
     with pytest.raises(ValueError, match="gamma"):
         PriorSAC.load(tmp_path / "model.zip", env=SkillEnvWrapper(PointGoalEnv(), library_path, gamma=0.99))

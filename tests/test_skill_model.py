@@ -46,7 +46,7 @@ def test_loss_is_weighted_sum_and_trains():
     batch = make_batch()
     optimizer = th.optim.Adam(model.parameters(), lr=3e-3)
     first = None
-    for _ in range(150):
+    for _ in range(300):  # free-running (the default) needs more steps than teacher forcing to fit noise
         losses = model.loss(batch)
         expected = losses["recon"] + losses["progress"] + 1e-3 * losses["kl"] + losses["skill_prior"] + losses["arg_prior"]
         assert th.allclose(losses["total"], expected)
@@ -71,9 +71,83 @@ def test_rollout_matches_teacher_forcing_on_its_own_actions(autoregressive):
     z, skill = th.randn(2, 2), th.tensor([0, 2])
     actions, progress = model.decode(z, skill)
     assert actions.shape == (2, 6, 2) and progress.shape == (2, 6)
-    forced_actions, forced_progress = model.decoder(z, skill, actions)
+    forced_actions, forced_progress = model.decoder(z, skill, 6, teacher_actions=actions)
     assert th.allclose(actions, forced_actions, atol=1e-5)
     assert th.allclose(progress, forced_progress, atol=1e-5)
+
+
+def test_free_running_training_pass_is_the_executed_rollout():
+    # the differentiable pass the loss uses (default: free-running) gives exactly what rollout() executes
+    model = make_model()
+    assert model.config.decoder_training == "free_running"
+    z, skill = th.randn(3, 2), th.tensor([0, 1, 2])
+    trained_actions, trained_progress = model.decoder(z, skill, 6)
+    assert trained_actions.requires_grad
+    executed_actions, executed_progress = model.decode(z, skill)
+    assert (trained_actions - executed_actions).abs().max() < 1e-6
+    assert (trained_progress - executed_progress).abs().max() < 1e-6
+
+
+@pytest.mark.parametrize("mode", ["free_running", "teacher_forcing"])
+def test_decoder_training_mode_decides_what_the_decoder_sees(mode):
+    # free-running: the recorded actions reach the decoder only through z; teacher forcing: as its inputs too
+    model = make_model(decoder_training=mode)
+    batch = make_batch()
+    th.manual_seed(3)
+    base = model.loss(batch)["recon"]
+    # the encoder sees a changed action in both modes: freeze it to its (noise-free) output on the original actions
+    mean, _ = model.encoder(batch["actions"], batch["mask"], batch["skill"])
+    model.encoder.forward = lambda *args, **kwargs: (mean, th.full_like(mean, -40.0))  # type: ignore[method-assign]
+    changed = dict(batch)
+    changed["actions"] = batch["actions"].clone()
+    changed["actions"][0, 2] += 5.0  # a middle step of the 6-step window
+    th.manual_seed(3)
+    forced_inputs = model.decoder(model.config.squash(mean), batch["skill"], 6, teacher_actions=changed["actions"])[0]
+    free_inputs = model.decoder(model.config.squash(mean), batch["skill"], 6)[0]
+    th.manual_seed(3)
+    recon = model.loss(changed)["recon"]
+    assert not th.allclose(recon, base)  # the target moved in both modes
+    expected = forced_inputs if mode == "teacher_forcing" else free_inputs
+    residual = ((expected - changed["actions"]) ** 2).sum(-1) * batch["mask"]
+    assert th.allclose(recon, residual.sum() / batch["mask"].sum())
+
+
+def test_arguments_are_squashed_into_the_policy_space():
+    model = make_model()
+    assert model.config.arg_bound == 2.0
+    u = th.tensor([[-50.0, 0.0], [0.3, 50.0]])
+    z = model.config.squash(u)
+    assert (z.abs() <= 2.0).all() and th.allclose(z[0, 1], th.tensor(0.0))
+    assert th.allclose(z, 2.0 * th.tanh(u / 2.0))
+    # the encoder's argument of a window lies in the squashed space
+    batch = make_batch()
+    encoded = model.encode(batch["actions"], batch["mask"], batch["skill"])
+    mean, _ = model.encoder(batch["actions"], batch["mask"], batch["skill"])
+    assert th.allclose(encoded, 2.0 * th.tanh(mean / 2.0))
+    raw = make_model(arg_bound=None)
+    assert th.equal(raw.config.squash(u), u)
+
+
+def test_rollout_error_is_the_open_loop_error_of_the_encoded_argument():
+    model = make_model(decoder_training="teacher_forcing")
+    batch = make_batch()
+    z = model.encode(batch["actions"], batch["mask"], batch["skill"])
+    actions, _ = model.decode(z, batch["skill"])
+    expected = (((actions - batch["actions"]) ** 2).sum(-1) * batch["mask"]).sum() / batch["mask"].sum()
+    assert th.allclose(model.rollout_error(batch), expected)
+
+
+def test_legacy_configs_load_as_they_were_trained():
+    # library.json written before decoder_training / arg_bound existed: teacher-forced, unsquashed
+    legacy = SkillModelConfig.from_dict({"action_dim": 2, "obs_spec": SPEC})
+    assert legacy.decoder_training == "teacher_forcing" and legacy.arg_bound is None
+    fresh = SkillModelConfig(action_dim=2, obs_spec=SPEC)
+    assert fresh.decoder_training == "free_running" and fresh.arg_bound == 2.0
+    assert SkillModelConfig.from_dict(fresh.to_dict()) == fresh
+    with pytest.raises(ValueError, match="decoder_training"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder_training="scheduled")
+    with pytest.raises(ValueError, match="arg_bound"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, arg_bound=0.0)
 
 
 def test_gaussian_kl_hand_computed():

@@ -81,6 +81,33 @@ def test_discounted_return_and_open_loop_actions():
     np.testing.assert_allclose(np.stack(env.actions), np.clip(decoded[0], -1, 1), rtol=1e-6)
 
 
+def test_executed_actions_are_the_free_running_training_pass():
+    # what the loss trains for (z, d) is exactly what the wrapper executes for them (default: free-running decoder)
+    env = CountingEnv()
+    wrapped, library = make(env)
+    set_progress(library, 0.0)
+    assert library.config.decoder_training == "free_running" and library.config.autoregressive
+    wrapped.reset(seed=0)
+    z = np.array([1.2, -0.4], dtype=np.float32)
+    wrapped.step({"skill": 2, "arg": z})
+    decoder = library.model.decoder
+    with th.enable_grad():
+        trained, _ = decoder(th.as_tensor(z)[None], th.tensor([2]), library.config.max_len)
+    expected = np.clip(trained[0].detach().numpy(), -1, 1)
+    assert np.abs(np.stack(env.actions) - expected).max() < 1e-5
+
+
+@pytest.mark.parametrize("bias,steps", [(0.999, 6), (1.0, 1)])
+def test_default_stop_rule_is_progress_one(bias, steps):
+    # the authors' rule: stop once the predicted progress reaches 1.0 (0.1 stopped at 0.9), else after max_len steps
+    wrapped, library = make(CountingEnv())
+    assert library.progress_threshold == 1.0 and wrapped.progress_threshold == 1.0
+    set_progress(library, bias)
+    wrapped.reset(seed=0)
+    _, _, _, _, info = wrapped.step({"skill": 0, "arg": np.zeros(2, np.float32)})
+    assert info["skill_steps"] == steps
+
+
 @pytest.mark.parametrize("terminate_at,truncate_at", [(3, 1000), (1000, 2)])
 def test_episode_end_inside_skill_stops_at_once(terminate_at, truncate_at):
     wrapped, library = make(CountingEnv(terminate_at, truncate_at))

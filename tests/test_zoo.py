@@ -100,7 +100,8 @@ def test_library_for_another_env(tmp_path, capsys):
 
 
 def test_gamma_mismatch(kitchen_library, tmp_path, capsys):
-    conf = write_config(tmp_path / "prior_sac.yml", kitchen_library, gamma=0.95)
+    # semi-MDP discounting needs the wrapper's gamma (the default per-decision discount does not use it)
+    conf = write_config(tmp_path / "prior_sac.yml", kitchen_library, gamma=0.95, smdp=True)
     rc = zoo.main(["train", "--env", ENV_ID, "-conf", str(conf), "-n", "100", "-f", str(tmp_path / "logs")])
     assert rc == 2
     assert "gamma=0.99 but prior_sac has gamma=0.95" in capsys.readouterr().err

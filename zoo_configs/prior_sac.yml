@@ -20,8 +20,8 @@ sb3_extract/KitchenMKBL-v0:
   env_wrapper:
     - sb3_extract.envs.wrapper.SkillEnvWrapper:
         library: runs/demo/library
-        gamma: 0.99                 # must equal `gamma` below (semi-MDP discounting)
-  gamma: 0.99
+        gamma: 0.99                 # only for info["discounted_return"]; must equal `gamma` below with smdp: true
+  gamma: 0.99                       # per skill decision (the authors' code); with smdp: true it is per env step
   learning_rate: !!float 3e-4
   buffer_size: 50000                # decisions
   batch_size: 256
@@ -31,8 +31,9 @@ sb3_extract/KitchenMKBL-v0:
   tau: 0.005
   alpha_d: 0.1                      # weight of KL(pi_d || p_d), the skill prior (paper, kitchen)
   alpha_z: 0.01                     # weight of KL(pi_z || p_z), the argument prior (paper, kitchen)
-  smdp: true                        # store gamma^tau and the discounted in-skill return; false: the reference code's plain gamma
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  kl_reduction: mean                # the KLs averaged over skills / argument dims: the scale of the paper's alphas
+  smdp: false                       # plain reward sum, gamma per decision (authors); true: gamma^tau, gamma per env step (~0.9996)
+  policy_kwargs: "dict(net_arch=[256, 256, 256, 256, 256], arg_layer=0)"   # the authors' critic: 5 x 256, z at the input
 
 # Images instead of states (64x64, 4 stacked frames, the paper's setting) would add the pixel wrapper first and
 # use a library pretrained on frames, e.g.

@@ -11,17 +11,23 @@ dataset:
 env:
   max_episode_steps: 280
   gamma: 0.99
+# PriorSAC's defaults are the authors' (KLs averaged over skills / argument dims, gamma 0.99 per decision, critics
+# 5 x 256 with the argument at the input, one update per decision); pretraining keeps the epoch with the best
+# held-out open-loop reconstruction (PretrainConfig.best_metric) within the authors' budget of ~50k gradient steps
+# (200 epochs x 10 cycles, batch 128), here capped at 24k.
 extract:
   embedder: state
   cluster: {n_skills: 8, seed: 0}
-  pretrain: {epochs: 60, seed: 0}
-  algo: {alpha_d: 0.1, alpha_z: 0.01, gradient_steps: 2, learning_starts: 2000, batch_size: 256, buffer_size: 50000}
+  pretrain: {epochs: 100000, max_steps: 24000, checkpoint_interval: 25, seed: 0}
+  algo: {alpha_d: 0.1, alpha_z: 0.01, gradient_steps: 1, learning_starts: 1000, batch_size: 256, buffer_size: 50000}
 spirl:
   horizon: 10
   # 12 epochs of ~8.5k H=10 chunks = about as many windows (~100k) and gradient steps (~800) as extract's 60 epochs
   # of ~1.65k segments
-  pretrain: {epochs: 12, seed: 0, z_dim: 10, max_len: 10, use_progress: false}
-  algo: {alpha_d: 0.0, alpha_z: auto, target_kl: 5.0, gradient_steps: 2, learning_starts: 2000, batch_size: 256, buffer_size: 50000}
+  # the same gradient-step budget as extract; target_kl 0.5 per latent dim (kl_reduction: mean) = SPiRL's 5 summed
+  # over its 10 dims
+  pretrain: {epochs: 100000, max_steps: 24000, checkpoint_interval: 25, seed: 0, z_dim: 10, max_len: 10, use_progress: false}
+  algo: {alpha_d: 0.0, alpha_z: auto, target_kl: 0.5, gradient_steps: 1, learning_starts: 1000, batch_size: 256, buffer_size: 50000}
 sac:
   algo: {buffer_size: 300000}
 bc_sac:

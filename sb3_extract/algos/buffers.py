@@ -1,13 +1,13 @@
 """Replay buffers for skill (semi-MDP) transitions.
 
-A skill that runs for ``tau`` low-level steps is one semi-MDP transition. With ``smdp=True`` the buffer stores
+A skill that runs for ``tau`` low-level steps is one semi-MDP transition. By default (``smdp=False``, as PriorSAC and
+the reference EXTRACT code) the buffer stores the undiscounted reward sum and ``discount = gamma`` per decision.
+With ``smdp=True`` it stores
 
 * ``reward = sum_{t<tau} gamma^t r_t`` (``info["discounted_return"]`` from :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper`)
 * ``discount = gamma ** tau`` (``tau = info["skill_steps"]``)
 
-so that the critic target ``y = r + discount * (1 - done) * V(s')`` is the exact low-level Bellman backup. With
-``smdp=False`` it stores the undiscounted reward sum given by the env and ``discount = gamma`` per decision (the
-reference EXTRACT code). Samples carry the discounts in SB3's ``ReplayBufferSamples.discounts`` field, which the
+so that the critic target ``y = r + discount * (1 - done) * V(s')`` is the exact low-level Bellman backup. Samples carry the discounts in SB3's ``ReplayBufferSamples.discounts`` field, which the
 SAC-family ``train()`` already reads. Timeouts (``info["TimeLimit.truncated"]``) are honoured as in SB3.
 """
 
@@ -32,7 +32,7 @@ class _SMDPDiscounts:
     pos: int
     discounts: np.ndarray
 
-    def __init__(self, *args: Any, gamma: float = 0.99, smdp: bool = True, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, gamma: float = 0.99, smdp: bool = False, **kwargs: Any) -> None:
         # one constructor for both buffers: SB3's own arguments go through unchanged
         super().__init__(*args, **kwargs)
         self._setup_discounts(gamma, smdp)

@@ -13,12 +13,27 @@ priors ``p_d(d|s)`` and ``p_z(z|s,d)`` is the exact expectation over the ``K`` d
 
 (:func:`soft_skill_value`). The actor minimises ``-V(s)`` and the critic regresses on
 ``y = r + discount * (1 - done) * V'(s')`` computed with the target critics.
+
+**KL reduction.** The divergences are either summed over their categories / dimensions (the true KL, ``"sum"``) or
+averaged (``"mean"``: ``KL_d / K`` and ``KL_z / Z``), which is what the authors' code computes and what the paper's
+coefficients (kitchen ``alpha_d = 0.1``, ``alpha_z = 0.01``) multiply. The two are the same objective with rescaled
+weights: ``alpha * mean-KL == (alpha / K) * sum-KL`` for the skill term and ``(alpha / Z) * sum-KL`` for the argument.
 """
 
 from __future__ import annotations
 
 import torch as th
 from torch.nn import functional as F
+
+KL_REDUCTIONS = ("mean", "sum")
+
+
+def _reduce(terms: th.Tensor, reduction: str) -> th.Tensor:
+    if reduction == "sum":
+        return terms.sum(dim=-1)
+    if reduction == "mean":
+        return terms.mean(dim=-1)
+    raise ValueError(f"reduction must be one of {KL_REDUCTIONS}, got {reduction!r}")
 
 
 def _check_shape(name: str, tensor: th.Tensor, shape: tuple[int | None, ...]) -> None:
@@ -30,26 +45,31 @@ def _check_shape(name: str, tensor: th.Tensor, shape: tuple[int | None, ...]) ->
         raise ValueError(f"{name} must have shape {expected}, got {tuple(tensor.shape)}")
 
 
-def categorical_kl(logits_q: th.Tensor, logits_p: th.Tensor) -> th.Tensor:
+def categorical_kl(logits_q: th.Tensor, logits_p: th.Tensor, reduction: str = "sum") -> th.Tensor:
     """
     Exact KL divergence between two categorical distributions given by unnormalised logits.
 
-    ``KL(q || p) = sum_d q_d (log q_d - log p_d)``
+    ``KL(q || p) = sum_d q_d (log q_d - log p_d)`` (``reduction="sum"``), or that sum divided by ``K`` (``"mean"``,
+    the authors' scale)
 
     :param logits_q: logits of ``q`` (e.g. the skill policy ``pi_d``), shape (B, K)
     :param logits_p: logits of ``p`` (e.g. the skill prior ``p_d``), shape (B, K)
+    :param reduction: ``"sum"`` or ``"mean"`` over the K per-category terms
     :return: the divergence per batch element, shape (B,)
     """
     _check_shape("logits_q", logits_q, (None, None))
     _check_shape("logits_p", logits_p, tuple(logits_q.shape))
     log_q = F.log_softmax(logits_q, dim=-1)
     log_p = F.log_softmax(logits_p, dim=-1)
-    return (log_q.exp() * (log_q - log_p)).sum(dim=-1)
+    return _reduce(log_q.exp() * (log_q - log_p), reduction)
 
 
-def gaussian_kl(mean_q: th.Tensor, log_std_q: th.Tensor, mean_p: th.Tensor, log_std_p: th.Tensor) -> th.Tensor:
+def gaussian_kl(
+    mean_q: th.Tensor, log_std_q: th.Tensor, mean_p: th.Tensor, log_std_p: th.Tensor, reduction: str = "sum"
+) -> th.Tensor:
     """
-    Analytic KL divergence between two diagonal Gaussians, SUMMED over the last (argument) dimension.
+    Analytic KL divergence between two diagonal Gaussians, summed (or, with ``reduction="mean"``, averaged) over the
+    last (argument) dimension.
 
     ``KL(q || p) = sum_j [ log sigma_p - log sigma_q + (sigma_q^2 + (mu_q - mu_p)^2) / (2 sigma_p^2) - 1/2 ]``
 
@@ -60,6 +80,7 @@ def gaussian_kl(mean_q: th.Tensor, log_std_q: th.Tensor, mean_p: th.Tensor, log_
     :param log_std_q: log standard deviation of ``q``, same shape
     :param mean_p: mean of ``p``, same shape
     :param log_std_p: log standard deviation of ``p``, same shape
+    :param reduction: ``"sum"`` or ``"mean"`` over the Z dimensions
     :return: the divergence, shape (...), e.g. (B, K)
     """
     if mean_q.dim() < 1:
@@ -68,7 +89,7 @@ def gaussian_kl(mean_q: th.Tensor, log_std_q: th.Tensor, mean_p: th.Tensor, log_
         _check_shape(name, tensor, tuple(mean_q.shape))
     var_ratio = th.exp(2.0 * (log_std_q - log_std_p))
     mahalanobis = ((mean_q - mean_p) * th.exp(-log_std_p)) ** 2
-    return (log_std_p - log_std_q + 0.5 * (var_ratio + mahalanobis) - 0.5).sum(dim=-1)
+    return _reduce(log_std_p - log_std_q + 0.5 * (var_ratio + mahalanobis) - 0.5, reduction)
 
 
 def skill_expectation(probs: th.Tensor, values: th.Tensor) -> th.Tensor:

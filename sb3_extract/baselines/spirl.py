@@ -13,7 +13,8 @@ into fixed-length chunks of ``H = 10`` steps, the continuous latent has 10 dimen
       J_\\pi = E_s [ -Q(s, z) + \\alpha KL(\\pi(z|s) \\| p(z|s)) ],
       \\qquad J_\\alpha = -\\log\\alpha\\, (KL(\\pi \\| p) - \\delta), \\quad \\delta = 5
 
-  (``alpha_z="auto"``, ``target_kl=5``; ``alpha_d`` multiplies ``KL(pi_d || p_d) = 0`` and does not matter).
+  (``alpha_z="auto"``, ``target_kl=0.5`` per latent dim, i.e. 5 summed; ``alpha_d`` multiplies ``KL(pi_d || p_d) = 0``
+  and does not matter).
 """
 
 from __future__ import annotations
@@ -40,8 +41,9 @@ __all__ = [
 SPIRL_HORIZON = 10
 #: the PretrainConfig fields that make a skill model SPiRL's (10-d latent, H=10, no progress head)
 SPIRL_PRETRAIN_KWARGS: dict[str, Any] = {"z_dim": 10, "max_len": SPIRL_HORIZON, "use_progress": False}
-#: PriorSAC arguments of SPiRL's KL-regularised SAC: alpha auto-tuned toward a target divergence of 5
-SPIRL_SAC_KWARGS: dict[str, Any] = {"alpha_z": "auto", "target_kl": 5.0, "alpha_d": 0.0}
+#: PriorSAC arguments of SPiRL's KL-regularised SAC: alpha auto-tuned toward a target divergence of 5 summed over the
+#: 10 latent dims, i.e. 0.5 on PriorSAC's default mean scale (``kl_reduction="mean"``)
+SPIRL_SAC_KWARGS: dict[str, Any] = {"alpha_z": "auto", "target_kl": 0.5, "alpha_d": 0.0}
 
 
 def fixed_length_segments(

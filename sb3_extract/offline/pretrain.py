@@ -114,6 +114,12 @@ class TrainConfig:
     """Show a tqdm progress bar."""
     log_interval: int = 10
     """Log step-level training scalars every this many gradient steps."""
+    best_metric: str | None = "val/rollout_recon"
+    """Validation metric (lower is better) whose best epoch gives the final model (None: the last epoch's model).
+    The default is the open-loop reconstruction error of held-out windows, decoded free-running from the encoder's
+    mean, i.e. what the skills execute (:meth:`~sb3_extract.skill_model.SkillModel.rollout_error`)."""
+    patience: int | None = None
+    """Stop when ``best_metric`` has not improved for this many epochs (None: run all epochs / ``max_steps``)."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "checkpoint_interval", "keep_checkpoints", "log_interval"):
@@ -127,6 +133,10 @@ class TrainConfig:
             raise ValueError(f"lr must be > 0, got {self.lr}")
         if self.num_workers < 0:
             raise ValueError(f"num_workers must be >= 0, got {self.num_workers}")
+        if self.best_metric is not None and not self.best_metric.startswith("val/"):
+            raise ValueError(f"best_metric must be a validation metric 'val/<name>' or None, got {self.best_metric!r}")
+        if self.patience is not None and (self.patience < 1 or self.best_metric is None):
+            raise ValueError(f"patience must be >= 1 and needs a best_metric, got {self.patience} / {self.best_metric}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -168,18 +178,22 @@ class PretrainConfig(TrainConfig):
     use_progress: bool = True
     """Train the progress head (False: fixed-length skills as in SPiRL)."""
     autoregressive: bool = True
-    """Feed the previous action to the decoder (teacher forcing), as the paper's decoder does. Skills run open loop,
-    and on the scripted kitchen data the teacher-forced decoder drifts further when it feeds on its own actions
-    (arm error after one 30-step window: 0.52 rad autoregressive vs 0.29 rad with False, 2000 pretraining steps
-    each); RL with False is not yet measured."""
+    """Feed the decoder's previous action back as its next input, as the paper's decoder does."""
+    decoder_training: str = "free_running"
+    """``"free_running"``: the autoregressive decoder is trained on its own previous outputs, exactly as skills are
+    executed (the authors' code); ``"teacher_forcing"``: on the recorded previous actions (0.1's default, which drifts
+    when run open loop: exposure bias)."""
+    squash_args: bool = True
+    """Decode ``z = z_max tanh(u / z_max)`` of the encoder's sample ``u``, the squashing the RL policy applies, so
+    that pretraining and RL share one argument space (False: the raw sample, as 0.1 did)."""
     obs_type: str = "vector"
     """Prior input: 'vector' (observations), 'image' (stacked frames) or 'both' (a dict with 'state' and 'image')."""
     frame_stack: int = 4
     """Frames stacked for image observations (padded at a trajectory's start by repeating its first frame)."""
     language_cond: bool = False
     """Also feed the per-trajectory language embedding to encoder and decoder (needs language embeddings)."""
-    progress_threshold: float = 0.9
-    """A skill stops once its predicted progress reaches this value (stored in the library)."""
+    progress_threshold: float = 1.0
+    """A skill stops once its predicted progress reaches this value (stored in the library; the authors' 1.0)."""
     z_max: float = 2.0
     """Skill arguments are squashed to [-z_max, z_max] by the RL policy (stored in the library)."""
 
@@ -207,6 +221,8 @@ class PretrainConfig(TrainConfig):
             skill_prior_smoothing=self.skill_prior_smoothing,
             use_progress=self.use_progress,
             autoregressive=self.autoregressive,
+            decoder_training=self.decoder_training,
+            arg_bound=self.z_max if self.squash_args else None,
             cond_dim=cond_dim,
         )
 
@@ -220,6 +236,9 @@ class TrainResult:
     :param steps: number of gradient steps taken
     :param resumed_from: the epoch count loaded from a checkpoint (0 for a fresh run)
     :param samples_per_s: training windows per second over the epochs run in this call
+    :param best_epoch: the epoch (1-based) whose model was kept under ``best_metric`` (None: the last epoch's)
+    :param best_value: its ``best_metric`` value
+    :param seconds: wall time of the epochs run in this call (training and validation)
     """
 
     history: list[dict[str, float]]
@@ -227,6 +246,9 @@ class TrainResult:
     steps: int
     resumed_from: int
     samples_per_s: float
+    best_epoch: int | None = None
+    best_value: float | None = None
+    seconds: float = 0.0
 
 
 # ------------------------------------------------------------------------------------------------ distributed helpers
@@ -316,7 +338,8 @@ def _mean_losses(sums: dict[str, Any], count: float, device: th.device, world: i
 
 @th.no_grad()
 def evaluate(model: SkillModel, loader: DataLoader, device: th.device, world: int, seed: int) -> dict[str, float]:
-    """Mean validation losses; the VAE noise uses a fixed seed and leaves the training RNG stream untouched."""
+    """Mean validation losses and ``rollout_recon`` (:meth:`SkillModel.rollout_error`, the error of the skills as
+    executed); the VAE noise uses a fixed seed and leaves the training RNG stream untouched."""
     sums: dict[str, Any] = {}
     count = 0.0
     devices = [device] if device.type == "cuda" else []
@@ -327,8 +350,45 @@ def evaluate(model: SkillModel, loader: DataLoader, device: th.device, world: in
             size = float(batch["skill"].shape[0])
             for key, value in model.loss(batch).items():
                 sums[key] = sums.get(key, 0.0) + value * size
+            sums["rollout_recon"] = sums.get("rollout_recon", 0.0) + model.rollout_error(batch) * size
             count += size
     return _mean_losses(sums, count, device, world)
+
+
+class _BestModel:
+    """The weights of the epoch with the lowest ``metric`` seen so far (kept on the CPU, saved with checkpoints)."""
+
+    def __init__(self, metric: str | None) -> None:
+        self.metric = metric
+        self.value: float | None = None
+        self.epoch: int | None = None
+        self.weights: dict[str, th.Tensor] | None = None
+
+    def update(self, epoch: int, metrics: dict[str, float], model: nn.Module) -> None:
+        if self.metric is None:
+            return
+        if self.metric not in metrics:
+            available = sorted(k for k in metrics if k.startswith("val/"))
+            raise ValueError(f"best_metric {self.metric!r} is not a validation metric; available: {available}")
+        value = float(metrics[self.metric])
+        if self.value is None or value < self.value:
+            self.value, self.epoch = value, epoch
+            self.weights = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+
+    def epochs_since(self, epoch: int) -> int:
+        return 0 if self.epoch is None else epoch - self.epoch
+
+    def state(self) -> dict[str, Any] | None:
+        return None if self.metric is None else {"value": self.value, "epoch": self.epoch, "weights": self.weights}
+
+    def load(self, state: dict[str, Any] | None) -> None:
+        if self.metric is not None and state is not None:
+            self.value, self.epoch, self.weights = state["value"], state["epoch"], state["weights"]
+
+    def restore(self, model: nn.Module) -> None:
+        """Load the best weights into ``model`` (nothing to do without a metric or before the first epoch)."""
+        if self.weights is not None:
+            model.load_state_dict(self.weights)
 
 
 # ------------------------------------------------------------------------------------------------ the loop
@@ -369,11 +429,15 @@ def train_skill_model(
     optimizer = th.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
 
     start_epoch, step, history = 0, 0, []
+    best = _BestModel(config.best_metric)
+    stopped = False  # early stopping (patience) ended the run
     state = load_latest_checkpoint(out, fingerprint) if resume else None
     if state is not None:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         start_epoch, step, history = int(state["epoch"]), int(state["step"]), list(state["history"])
+        best.load(state.get("best"))
+        stopped = bool(state.get("stopped", False))
         th.set_rng_state(state["torch_rng"])
         if device.type == "cuda" and state.get("cuda_rng"):
             th.cuda.set_rng_state(state["cuda_rng"], device)
@@ -385,6 +449,9 @@ def train_skill_model(
         train_windows, config.batch_size, True, config.seed, rank, world, config.num_workers, device.type == "cuda"
     )
     val_loader = None
+    if config.best_metric is not None and (val_windows is None or not len(val_windows)):
+        logger.warning("No validation windows: best_metric %r is ignored, the last epoch's model is kept.", config.best_metric)
+        best = _BestModel(None)
     if val_windows is not None and len(val_windows):
         val_windows.set_epoch(0)
         val_loader, _ = _loader(
@@ -405,9 +472,10 @@ def train_skill_model(
         total_steps = max(0, min(total_steps, config.max_steps - step))
     bar = tqdm(total=total_steps, unit="step", desc=desc, disable=rank != 0 or not config.progress_bar)
     run_samples, run_seconds = 0, 0.0
+    wall_start = time.perf_counter()
     try:
         epoch = start_epoch
-        while epoch < config.epochs and (config.max_steps is None or step < config.max_steps):
+        while not stopped and epoch < config.epochs and (config.max_steps is None or step < config.max_steps):
             model.train()
             train_windows.set_epoch(epoch)
             train_sampler.set_epoch(epoch)
@@ -443,6 +511,8 @@ def train_skill_model(
             metrics["samples_per_s"] = count * world / max(seconds, 1e-9)
             history.append(metrics)
             epoch += 1
+            best.update(epoch, metrics, model)
+            stopped = config.patience is not None and best.epochs_since(epoch) >= config.patience
             if writer is not None:
                 for key, value in metrics.items():
                     if "/" in key:
@@ -450,7 +520,7 @@ def train_skill_model(
                 writer.add_scalar("time/samples_per_s", metrics["samples_per_s"], step)
                 writer.flush()
             bar.set_postfix(loss=f"{metrics['train/total']:.4f}", epoch=epoch)
-            finished = epoch >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
+            finished = stopped or epoch >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
             if epoch % config.checkpoint_interval == 0 or finished:
                 if rank == 0:
                     save_checkpoint(
@@ -465,6 +535,8 @@ def train_skill_model(
                             "torch_rng": th.get_rng_state(),
                             "cuda_rng": th.cuda.get_rng_state(device) if device.type == "cuda" else None,
                             "history": history,
+                            "best": best.state(),
+                            "stopped": stopped,
                             "fingerprint": fingerprint,
                             "model_config": json.dumps(model.config.to_dict()),
                         },
@@ -479,12 +551,16 @@ def train_skill_model(
         bar.close()
         if writer is not None:
             writer.close()
+    best.restore(model)
     return TrainResult(
         history=history,
         epochs=len(history),
         steps=step,
         resumed_from=resumed_from,
         samples_per_s=run_samples / max(run_seconds, 1e-9),
+        best_epoch=best.epoch,
+        best_value=best.value,
+        seconds=time.perf_counter() - wall_start,
     )
 
 
@@ -623,6 +699,10 @@ def pretrain_library(
             "steps": result.steps,
             "final_losses": {k: v for k, v in final.items() if "/" in k},
             "samples_per_s": result.samples_per_s,
+            "best_metric": config.best_metric if result.best_epoch is not None else None,
+            "best_epoch": result.best_epoch,
+            "best_value": result.best_value,
+            "seconds": result.seconds,
         },
         "extraction": jsonable(getattr(extraction, "stats", {}) or {}),
         "dataset": {

@@ -95,11 +95,12 @@ class SkillDistribution:
         log_probs = th.log_softmax(self.logits, dim=-1)
         return -(log_probs.exp() * log_probs).sum(-1)
 
-    def kl(self, prior: SkillDistribution) -> tuple[th.Tensor, th.Tensor]:
-        """``KL(pi_d || p_d)`` (B,) and ``KL(pi_z(.|s,d) || p_z(.|s,d))`` for every skill (B, K), summed over z dims."""
+    def kl(self, prior: SkillDistribution, reduction: str = "sum") -> tuple[th.Tensor, th.Tensor]:
+        """``KL(pi_d || p_d)`` (B,) and ``KL(pi_z(.|s,d) || p_z(.|s,d))`` for every skill (B, K), summed over the K
+        skills and the Z argument dims, or averaged over them (``reduction="mean"``, see :mod:`sb3_extract.algos.losses`)."""
         return (
-            categorical_kl(self.logits, prior.logits),
-            gaussian_kl(self.mean, self.log_std, prior.mean, prior.log_std),
+            categorical_kl(self.logits, prior.logits, reduction),
+            gaussian_kl(self.mean, self.log_std, prior.mean, prior.log_std, reduction),
         )
 
 
@@ -134,31 +135,44 @@ class SkillPriorPair(nn.Module):
 
 
 class SkillQNetwork(nn.Module):
-    """One critic ``Q(s, z) -> R^K`` whose argument joins at the last hidden layer (as DDPG's critic takes its action
-    at the second layer, Lillicrap et al. 2016):
+    """One critic ``Q(s, z) -> R^K``; the argument joins at hidden layer ``j = arg_layer`` of ``net_arch``:
 
-    ``h = f(s)`` (MLP of ``net_arch[:-1]``),  ``g = relu(W_h h + W_z z + b)`` (width ``net_arch[-1]``),  ``Q = W_q g + c``
+    ``h = f(s)`` (MLP of ``net_arch[:j]``, empty for ``j = 0``),  ``g = relu(W_h h + W_z z + b)`` (width
+    ``net_arch[j]``),  ``g' = m(g)`` (MLP of ``net_arch[j+1:]``),  ``Q = W_q g' + c``
 
-    so that evaluating all K skills at their own arguments costs one state pass plus a cheap (B, K, width) step.
+    ``j = 0`` is the authors' critic (state and argument at the input); ``j = len(net_arch) - 1`` takes the argument
+    at the last hidden layer, as DDPG's critic takes its action late (Lillicrap et al. 2016), which is cheaper: all K
+    skills at their own arguments cost one pass of ``f`` plus K passes of what follows layer ``j``.
     """
 
-    def __init__(self, in_dim: int, n_skills: int, z_dim: int, net_arch: list[int], activation_fn: type[nn.Module]) -> None:
+    def __init__(
+        self,
+        in_dim: int,
+        n_skills: int,
+        z_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        arg_layer: int = 0,
+    ) -> None:
         super().__init__()
-        self.trunk = nn.Sequential(*create_mlp(in_dim, -1, list(net_arch[:-1]), activation_fn))
-        trunk_dim = net_arch[-2] if len(net_arch) > 1 else in_dim
-        self.state_in = nn.Linear(trunk_dim, net_arch[-1])
-        self.arg_in = nn.Linear(z_dim, net_arch[-1], bias=False)
+        if not 0 <= arg_layer < len(net_arch):
+            raise ValueError(f"arg_layer must index a hidden layer of net_arch {net_arch}: 0..{len(net_arch) - 1}, got {arg_layer}")
+        self.trunk = nn.Sequential(*create_mlp(in_dim, -1, list(net_arch[:arg_layer]), activation_fn))
+        trunk_dim = net_arch[arg_layer - 1] if arg_layer > 0 else in_dim
+        self.state_in = nn.Linear(trunk_dim, net_arch[arg_layer])
+        self.arg_in = nn.Linear(z_dim, net_arch[arg_layer], bias=False)
         self.activation = activation_fn()
+        self.tail = nn.Sequential(*create_mlp(net_arch[arg_layer], -1, list(net_arch[arg_layer + 1 :]), activation_fn))
         self.head = nn.Linear(net_arch[-1], n_skills)
 
     def forward(self, features: th.Tensor, z: th.Tensor) -> th.Tensor:
         """All heads at one argument per state: features (B, F), z (B, Z) -> (B, K)"""
-        return self.head(self.activation(self.state_in(self.trunk(features)) + self.arg_in(z)))
+        return self.head(self.tail(self.activation(self.state_in(self.trunk(features)) + self.arg_in(z))))
 
     def per_skill(self, features: th.Tensor, z: th.Tensor) -> th.Tensor:
         """Head d at argument z_d: features (B, F), z (B, K, Z) -> (B, K)"""
         hidden = self.activation(self.state_in(self.trunk(features)).unsqueeze(1) + self.arg_in(z))  # (B, K, H)
-        return th.einsum("bkh,kh->bk", hidden, self.head.weight) + self.head.bias
+        return th.einsum("bkh,kh->bk", self.tail(hidden), self.head.weight) + self.head.bias
 
 
 class SkillCritic(nn.Module):
@@ -167,10 +181,11 @@ class SkillCritic(nn.Module):
     :param obs_spec: observation spec of the library
     :param n_skills: number of skills K
     :param z_dim: argument size Z
-    :param net_arch: hidden layer sizes of each Q network (the argument joins at the last one)
+    :param net_arch: hidden layer sizes of each Q network
     :param activation_fn: activation between hidden layers
     :param n_critics: number of critics (2 for clipped double Q)
     :param image_features_dim: output size of the conv encoder for image observations
+    :param arg_layer: index of the hidden layer where the argument joins (0: at the input; see :class:`SkillQNetwork`)
     """
 
     optimizer: th.optim.Optimizer
@@ -184,6 +199,7 @@ class SkillCritic(nn.Module):
         activation_fn: type[nn.Module] = nn.ReLU,
         n_critics: int = 2,
         image_features_dim: int = 128,
+        arg_layer: int = 0,
     ) -> None:
         super().__init__()
         if n_critics < 1:
@@ -193,7 +209,10 @@ class SkillCritic(nn.Module):
         self.n_skills, self.z_dim = n_skills, z_dim
         self.encoder = ObsEncoder(obs_spec, image_features_dim)
         self.q_networks: list[SkillQNetwork] = nn.ModuleList(  # type: ignore[assignment]
-            [SkillQNetwork(self.encoder.out_dim, n_skills, z_dim, list(net_arch), activation_fn) for _ in range(n_critics)]
+            [
+                SkillQNetwork(self.encoder.out_dim, n_skills, z_dim, list(net_arch), activation_fn, arg_layer)
+                for _ in range(n_critics)
+            ]
         )
 
     def forward(self, obs: PyTorchObs, z: th.Tensor) -> tuple[th.Tensor, ...]:
@@ -215,7 +234,9 @@ class SkillPolicy(BasePolicy):
     :param action_space: flat storage space ``Box(1 + z_dim)`` (see :func:`skill_storage_space`)
     :param lr_schedule: learning rate schedule (the initial value sets the optimizers' learning rate)
     :param library: the skill library whose priors initialise the actor (given by PriorSAC, not saved)
-    :param net_arch: hidden layer sizes of the critics
+    :param net_arch: hidden layer sizes of the critics (default: the authors' five layers of 256)
+    :param arg_layer: hidden layer of the critics where the argument joins the state (default 0, at the input, as the
+        authors'; ``len(net_arch) - 1`` is cheaper, see :class:`SkillQNetwork`)
     :param activation_fn: activation of the critics
     :param n_critics: number of critics
     :param optimizer_class: optimizer of actor and critics
@@ -236,6 +257,7 @@ class SkillPolicy(BasePolicy):
         lr_schedule: Schedule,
         library: SkillLibrary | None = None,
         net_arch: list[int] | None = None,
+        arg_layer: int = 0,
         activation_fn: type[nn.Module] = nn.ReLU,
         n_critics: int = 2,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
@@ -265,7 +287,8 @@ class SkillPolicy(BasePolicy):
         expected_space = skill_storage_space(library)
         if not isinstance(action_space, spaces.Box) or action_space.shape != expected_space.shape:
             raise ValueError(f"action_space must be the flat skill space {expected_space}, got {action_space}")
-        self.net_arch = [256, 256] if net_arch is None else list(net_arch)
+        self.net_arch = [256] * 5 if net_arch is None else list(net_arch)
+        self.arg_layer = int(arg_layer)
         self.activation_fn = activation_fn
         self.n_critics = n_critics
         self.n_skills, self.z_dim, self.z_max = library.n_skills, library.z_dim, library.z_max
@@ -284,6 +307,7 @@ class SkillPolicy(BasePolicy):
             activation_fn=self.activation_fn,
             n_critics=self.n_critics,
             image_features_dim=library.config.image_features_dim,
+            arg_layer=self.arg_layer,
         )
         self.critic = SkillCritic(**critic_kwargs)  # type: ignore[arg-type]
         self.critic_target = SkillCritic(**critic_kwargs)  # type: ignore[arg-type]
@@ -301,6 +325,7 @@ class SkillPolicy(BasePolicy):
         data = super()._get_constructor_parameters()
         data.update(
             net_arch=self.net_arch,
+            arg_layer=self.arg_layer,
             activation_fn=self.activation_fn,
             n_critics=self.n_critics,
             optimizer_class=self.optimizer_class,

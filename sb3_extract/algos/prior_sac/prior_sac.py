@@ -26,7 +26,15 @@ from stable_baselines3.common.utils import polyak_update, safe_mean, should_coll
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_extract.algos.buffers import SKILL_STEPS_KEY, DictSkillReplayBuffer, SkillReplayBuffer, _SMDPDiscounts
-from sb3_extract.algos.losses import actor_loss, alpha_loss, critic_loss, critic_target, skill_expectation, soft_skill_value
+from sb3_extract.algos.losses import (
+    KL_REDUCTIONS,
+    actor_loss,
+    alpha_loss,
+    critic_loss,
+    critic_target,
+    skill_expectation,
+    soft_skill_value,
+)
 from sb3_extract.algos.prior_sac.policies import (
     CnnSkillPolicy,
     MultiInputSkillPolicy,
@@ -105,9 +113,14 @@ class PriorSAC(OffPolicyAlgorithm):
                - \\alpha_d KL(\\pi_d(.|s) \\| p_d(.|s))
 
     The actor minimises ``-V(s)``; each critic regresses ``Q_{i,d}(s, z)`` at the STORED ``(d, z)`` on
-    ``y = r + discount (1 - done) V'(s')`` (``V'`` with the target critics). Semi-MDP discounting (default):
-    ``r = sum_{t<tau} gamma^t r_t`` and ``discount = gamma^tau``; ``smdp=False`` uses the plain reward sum and
-    ``gamma`` per decision (the reference code). KLs are summed over argument dimensions.
+    ``y = r + discount (1 - done) V'(s')`` (``V'`` with the target critics).
+
+    Defaults are the authors' (``jesbu1/extract``, kitchen): the plain reward sum of the skill and ``discount =
+    gamma`` per DECISION (``smdp=False``); ``smdp=True`` gives semi-MDP discounting, ``r = sum_{t<tau} gamma^t r_t``
+    and ``discount = gamma^tau``, for which ``gamma`` is per ENV step and must be near ``0.99 ** (1 / mean skill
+    length)`` (e.g. 0.9996 for ~25-step skills) to keep the paper's horizon. The KLs are averaged over the K skills
+    and the Z argument dims (``kl_reduction="mean"``), the scale the paper's ``alpha_d = 0.1, alpha_z = 0.01`` were
+    tuned on; ``"sum"`` gives the true KLs, and ``alpha_d / K, alpha_z / Z`` with it is the same objective.
 
     ``total_timesteps``, ``learning_starts``, ``num_timesteps`` and ``time/fps`` count ENVIRONMENT steps (sum of
     ``tau``); ``train_freq``, ``gradient_steps``, ``buffer_size`` and callbacks' ``n_calls`` count decisions.
@@ -123,7 +136,7 @@ class PriorSAC(OffPolicyAlgorithm):
     :param learning_starts: number of ENV steps collected with the priors before learning starts
     :param batch_size: minibatch size of each gradient update
     :param tau: the soft update coefficient ("Polyak update", between 0 and 1)
-    :param gamma: the low-level discount factor (must equal the wrapper's when ``smdp=True``)
+    :param gamma: the discount per decision (``smdp=False``) or per env step (``smdp=True``: must equal the wrapper's)
     :param train_freq: update the model every ``train_freq`` decisions (or ``(n, "episode")``)
     :param gradient_steps: gradient steps after each rollout (-1: as many as decisions collected)
     :param replay_buffer_class: replay buffer class (default: ``SkillReplayBuffer`` / ``DictSkillReplayBuffer``)
@@ -132,10 +145,12 @@ class PriorSAC(OffPolicyAlgorithm):
     :param alpha_d: weight of ``KL(pi_d || p_d)``
     :param alpha_z: weight of ``KL(pi_z || p_z)``; ``"auto"`` (or ``"auto_<init>"``, default init 1.0) tunes it
         toward ``target_kl`` (SPiRL style)
-    :param target_kl: target of the expected argument KL ``E_d KL_z,d`` when ``alpha_z`` is auto-tuned
+    :param target_kl: target of the expected argument KL ``E_d KL_z,d`` when ``alpha_z`` is auto-tuned, on the scale
+        of ``kl_reduction`` (per argument dim with ``"mean"``)
+    :param kl_reduction: ``"mean"`` (the authors' scale) or ``"sum"`` over skills and argument dims (see above)
     :param per_skill_args: sample one argument for every skill and weight exactly (True), or one ``d ~ pi_d`` and its
         argument for all critic heads (False, the paper's version)
-    :param smdp: semi-MDP discounting (see above)
+    :param smdp: semi-MDP discounting (see above; default False, the authors' per-decision discount)
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
     :param overlap_updates: run the gradient updates due after a rollout in a worker thread while the next skills
         execute (the simulator and the torch ops release the GIL), instead of between them; off with VecNormalize
@@ -178,8 +193,9 @@ class PriorSAC(OffPolicyAlgorithm):
         alpha_d: float = 0.1,
         alpha_z: float | str = 0.01,
         target_kl: float = 5.0,
+        kl_reduction: str = "mean",
         per_skill_args: bool = True,
-        smdp: bool = True,
+        smdp: bool = False,
         target_update_interval: int = 1,
         overlap_updates: bool = True,
         library: SkillLibrary | str | os.PathLike | None = None,
@@ -226,6 +242,9 @@ class PriorSAC(OffPolicyAlgorithm):
         self.alpha_d = float(alpha_d)
         self.alpha_z = alpha_z
         self.target_kl = float(target_kl)
+        if kl_reduction not in KL_REDUCTIONS:
+            raise ValueError(f"kl_reduction must be one of {KL_REDUCTIONS}, got {kl_reduction!r}")
+        self.kl_reduction = kl_reduction
         self.per_skill_args = per_skill_args
         self.smdp = smdp
         self.target_update_interval = target_update_interval
@@ -388,8 +407,8 @@ class PriorSAC(OffPolicyAlgorithm):
             if not self._prior_checked:
                 self._prior_checked = True
                 warn_if_prior_saturated(prior.logits)
-            # KL_d (B,) and KL_z (B, K), summed over argument dims
-            kl_skill, kl_arg = dist.kl(prior)
+            # KL_d (B,) and KL_z (B, K), averaged (or summed) over skills and argument dims
+            kl_skill, kl_arg = dist.kl(prior, self.kl_reduction)
             expected_kl_arg = skill_expectation(dist.probs.detach(), kl_arg.detach())
 
             # alpha_z toward the target divergence (SPiRL): L = -log(alpha) (E_d KL_z,d - target)
@@ -405,7 +424,7 @@ class PriorSAC(OffPolicyAlgorithm):
 
             # critic target y = r + discount (1 - done) V'(s'), V' with the target critics
             with th.no_grad():
-                next_kl_skill, next_kl_arg = next_dist.kl(next_prior)
+                next_kl_skill, next_kl_arg = next_dist.kl(next_prior, self.kl_reduction)
                 next_q = self._min_q(self.critic_target, data.next_observations, next_dist, single_skill)
                 next_values = soft_skill_value(next_dist.logits, next_q, next_kl_arg, next_kl_skill, self.alpha_d, alpha_z)
                 targets = critic_target(data.rewards, data.dones, discounts, next_values)
