@@ -18,7 +18,10 @@ depends on it.
 Usage::
 
     python benchmarks/throughput.py [--env sb3_extract/KitchenMKBL-v0 | --env toy] [--steps 3000] [--sac-steps 300]
-        [--rounds 5] [--library PATH] [--threads 1] [--device cpu]
+        [--rounds 5] [--library PATH] [--threads 1] [--device cpu] [--net-arch 256,256 --arg-layer 1]
+
+``--net-arch`` / ``--arg-layer`` set PriorSAC's critics (default: its own, the authors' 5 x 256 with the argument at
+the input; ``256,256`` with ``--arg-layer 1`` is the 0.1 critic).
 
 The last line printed is one JSON object with every number.
 """
@@ -98,7 +101,12 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1: no oversubscription on a shared CPU)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--net-arch", default=None, help="PriorSAC critic layers, e.g. 256,256 (default: PriorSAC's)")
+    parser.add_argument("--arg-layer", type=int, default=0, help="critic layer where the argument joins (0: input)")
     args = parser.parse_args()
+    policy_kwargs: dict[str, Any] = {"arg_layer": args.arg_layer}
+    if args.net_arch:
+        policy_kwargs["net_arch"] = [int(size) for size in args.net_arch.split(",")]
     th.set_num_threads(args.threads)
 
     env_id = args.env
@@ -111,11 +119,13 @@ def main() -> None:
     raw_env = RawEnv(env_id, args.seed)
     inner = make_env(env_id)
     library = SkillLibrary.load(args.library) if args.library else paper_sized_library(inner, args.seed)
-    prior_sac = PriorSAC("SkillPolicy", SkillEnvWrapper(inner, library, gamma=0.99), seed=args.seed, device=args.device)
+    prior_sac = PriorSAC("SkillPolicy", SkillEnvWrapper(inner, library, gamma=0.99), seed=args.seed, device=args.device,
+                         policy_kwargs=policy_kwargs)
     sac = SAC("MlpPolicy", make_env(env_id), seed=args.seed, device=args.device)  # both with default settings
     # for comparison: the updates between the skills instead of overlapped with them
     sequential = PriorSAC(
-        "SkillPolicy", SkillEnvWrapper(make_env(env_id), library), seed=args.seed, device=args.device, overlap_updates=False
+        "SkillPolicy", SkillEnvWrapper(make_env(env_id), library), seed=args.seed, device=args.device, overlap_updates=False,
+        policy_kwargs=policy_kwargs,
     )
     # warm-up (learning_starts) untimed, so that the timed part is the steady state with updates
     for model in (prior_sac, sequential):
@@ -149,6 +159,7 @@ def main() -> None:
         "rounds": {key: [round(v, 1) for v in values] for key, values in rounds.items()},
         "mean_skill_length": round(mean_tau, 2),
         "library": args.library or "random, paper-sized",
+        "critic": {"net_arch": prior_sac.policy.net_arch, "arg_layer": prior_sac.policy.arg_layer},
         "threads": args.threads,
         "device": args.device,
         "torch": th.__version__,

@@ -59,9 +59,10 @@ def test_mean_reduction_by_hand():
     zeros = th.zeros(1, 2)
     assert gaussian_kl(mean_q, log_std_q, zeros, zeros, "mean").item() == pytest.approx((2.0 - math.log(2.0)) / 2, abs=1e-6)
     # alpha * mean-KL == (alpha / K) * sum-KL: the same soft value
-    q_values, kl_arg_terms = th.tensor([[2.0, -1.0]]), (th.randn(1, 2, 3), th.randn(1, 2, 3).clamp(-1, 1))
-    kl_sum = gaussian_kl(kl_arg_terms[0], kl_arg_terms[1], zeros[:, :, None].expand(1, 2, 3), zeros[:, :, None].expand(1, 2, 3))
-    kl_mean = gaussian_kl(*kl_arg_terms, zeros[:, :, None].expand(1, 2, 3), zeros[:, :, None].expand(1, 2, 3), "mean")
+    q_values, mean, log_std = th.tensor([[2.0, -1.0]]), th.randn(1, 2, 3), th.randn(1, 2, 3).clamp(-1, 1)
+    prior = th.zeros(1, 2, 3)
+    kl_sum = gaussian_kl(mean, log_std, prior, prior)
+    kl_mean = gaussian_kl(mean, log_std, prior, prior, "mean")
     v_mean = soft_skill_value(PI_LOGITS, q_values, kl_mean, categorical_kl(PI_LOGITS, PRIOR_LOGITS, "mean"), 0.1, 0.01)
     v_sum = soft_skill_value(PI_LOGITS, q_values, kl_sum, categorical_kl(PI_LOGITS, PRIOR_LOGITS), 0.1 / 2, 0.01 / 3)
     assert th.allclose(v_mean, v_sum, atol=1e-6)

@@ -9,8 +9,14 @@ from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.cluster import Segment, SkillClusterer
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
-from sb3_extract.offline.pretrain import PretrainConfig, list_checkpoints, pretrain_library, split_segments
-from sb3_extract.offline.segments import SkillWindows, obs_spec_for
+from sb3_extract.offline.pretrain import (
+    PretrainConfig,
+    build_windows,
+    list_checkpoints,
+    pretrain_library,
+    split_segments,
+)
+from sb3_extract.offline.segments import SkillWindows, obs_spec_for, segments_to_array
 from sb3_extract.testing import PointGoalEnv
 
 
@@ -104,6 +110,41 @@ def test_training_reduces_loss(tmp_path):
     assert history[-1]["train/recon"] < 0.5 * history[0]["train/recon"]
     assert history[-1]["train/total"] < history[0]["train/total"]
     assert library.stats["pretrain"]["steps"] == history[-1]["step"]
+
+
+def test_best_epoch_on_held_out_open_loop_error_is_kept(tmp_path):
+    dataset = make_dataset(n_traj=8, length=20)
+    extraction = extract(dataset)
+    config = PretrainConfig(epochs=12, lr=3e-2, val_fraction=0.25, **TINY)
+    assert config.best_metric == "val/rollout_recon"
+    library = pretrain_library(dataset, extraction, config, tmp_path / "run")
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    errors = [h["val/rollout_recon"] for h in history]
+    stats = library.stats["pretrain"]
+    assert len(history) == 12 and stats["best_epoch"] == int(np.argmin(errors)) + 1
+    assert stats["best_value"] == pytest.approx(min(errors))
+    # the library holds that epoch's weights: its open-loop error on the held-out windows is the best one
+    _, val = build_windows(dataset, segments_to_array(extraction.segments), library.config, config, None)
+    val.set_epoch(0)
+    th.manual_seed(0)
+    assert library.model.rollout_error(val[list(range(len(val)))]).item() == pytest.approx(min(errors), rel=1e-4)
+
+
+def test_patience_stops_training(tmp_path):
+    dataset = make_dataset(n_traj=8, length=20)
+    extraction = extract(dataset)
+    config = PretrainConfig(epochs=60, lr=3e-2, val_fraction=0.25, patience=3, **TINY)
+    library = pretrain_library(dataset, extraction, config, tmp_path / "run")
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    best = library.stats["pretrain"]["best_epoch"]
+    assert len(history) == best + 3 < 60
+    # a resumed run that had stopped stays stopped
+    resumed = pretrain_library(dataset, extraction, config, tmp_path / "run", resume=True)
+    assert resumed.stats["pretrain"]["epochs"] == len(history)
+    with pytest.raises(ValueError, match="patience"):
+        PretrainConfig(patience=3, best_metric=None)
+    with pytest.raises(ValueError, match="best_metric"):
+        PretrainConfig(best_metric="train/recon")
 
 
 def test_worker_processes_give_the_same_model(tmp_path):

@@ -7,8 +7,9 @@ With ``smdp=True`` it stores
 * ``reward = sum_{t<tau} gamma^t r_t`` (``info["discounted_return"]`` from :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper`)
 * ``discount = gamma ** tau`` (``tau = info["skill_steps"]``)
 
-so that the critic target ``y = r + discount * (1 - done) * V(s')`` is the exact low-level Bellman backup. Samples carry the discounts in SB3's ``ReplayBufferSamples.discounts`` field, which the
-SAC-family ``train()`` already reads. Timeouts (``info["TimeLimit.truncated"]``) are honoured as in SB3.
+so that the critic target ``y = r + discount * (1 - done) * V(s')`` is the exact low-level Bellman backup. Samples
+carry the discounts in SB3's ``ReplayBufferSamples.discounts`` field, which the SAC-family ``train()`` already reads.
+Timeouts (``info["TimeLimit.truncated"]``) are honoured as in SB3.
 """
 
 from __future__ import annotations

@@ -156,7 +156,9 @@ class SkillQNetwork(nn.Module):
     ) -> None:
         super().__init__()
         if not 0 <= arg_layer < len(net_arch):
-            raise ValueError(f"arg_layer must index a hidden layer of net_arch {net_arch}: 0..{len(net_arch) - 1}, got {arg_layer}")
+            raise ValueError(
+                f"arg_layer must index a hidden layer of net_arch {net_arch}: 0..{len(net_arch) - 1}, got {arg_layer}"
+            )
         self.trunk = nn.Sequential(*create_mlp(in_dim, -1, list(net_arch[:arg_layer]), activation_fn))
         trunk_dim = net_arch[arg_layer - 1] if arg_layer > 0 else in_dim
         self.state_in = nn.Linear(trunk_dim, net_arch[arg_layer])
