@@ -97,6 +97,28 @@ def test_executed_actions_are_the_free_running_training_pass():
     assert np.abs(np.stack(env.actions) - expected).max() < 1e-5
 
 
+def test_argument_round_trip_from_encoder_through_the_wrapper():
+    # encoder -> z (squashed into the action space) -> Dict action -> wrapper -> decoder: nothing is clipped or changed
+    env = CountingEnv()
+    wrapped, library = make(env)
+    set_progress(library, 0.0)
+    windows = th.randn(4, 6, 2) * 3.0
+    mask = th.ones(4, 6, dtype=th.bool)
+    skills = th.tensor([0, 1, 2, 0])
+    z = library.model.encode(windows, mask, skills).numpy()
+    mean, _ = library.model.encoder(windows, mask, skills)
+    np.testing.assert_allclose(z, library.z_max * np.tanh(mean.numpy() / library.z_max), rtol=1e-6)
+    assert wrapped.action_space["arg"].contains(z[0]) and np.all(np.abs(z) < library.z_max)
+    for row in range(4):
+        skill, parsed = wrapped.parse_action({"skill": int(skills[row]), "arg": z[row]})
+        np.testing.assert_array_equal(parsed, z[row])
+        wrapped.reset(seed=0)
+        env.actions.clear()
+        wrapped.step({"skill": skill, "arg": z[row]})
+        decoded, _ = library.decode(skill, z[row][None])
+        np.testing.assert_allclose(np.stack(env.actions), np.clip(decoded[0], -1, 1), rtol=1e-6)
+
+
 @pytest.mark.parametrize("bias,steps", [(0.999, 6), (1.0, 1)])
 def test_default_stop_rule_is_progress_one(bias, steps):
     # the authors' rule: stop once the predicted progress reaches 1.0 (0.1 stopped at 0.9), else after max_len steps
