@@ -140,7 +140,7 @@ class CartesianController:
         mujoco.mju_quat2Vel(vel, q_err, 1.0)
         return vel
 
-    def joint_action(self, q_obs: np.ndarray, target_qpos: np.ndarray, gripper: float, max_step: float = 0.1) -> np.ndarray:
+    def joint_action(self, q_obs: np.ndarray, target_qpos: np.ndarray, gripper: float, max_step: float = 0.15) -> np.ndarray:
         """
         One kitchen action moving the arm in joint space towards ``target_qpos`` (all joints arriving together), used
         to change the arm's inverse-kinematics branch, which Cartesian control cannot do.
@@ -206,9 +206,10 @@ class CartesianController:
             jac_a = jac * active
             jjt = jac_a @ jac_a.T + (self.damping**2) * np.eye(6)
             jac_pinv = jac_a.T @ np.linalg.solve(jjt, np.eye(6))
-            dq = jac_pinv @ err
-            null = np.diag(active.astype(float)) - jac_pinv @ jac_a
-            dq += null @ (k_n * (rest - q[:N_ARM]))
+            # posture first, then the task error it leaves (a damped null-space projector would leak the posture
+            # pull into the hand's position: a steady offset of several mm)
+            dq_rest = active * (k_n * (rest - q[:N_ARM]))
+            dq = dq_rest + jac_pinv @ (err - jac_a @ dq_rest)
             q_next = q[:N_ARM] + dq
             blocked = ((q_next < self.joint_low + 0.02) & (dq < 0)) | ((q_next > self.joint_high - 0.02) & (dq > 0))
             if not np.any(blocked & active):

@@ -8,12 +8,14 @@ from typing import Any
 import numpy as np
 
 from sb3_extract.envs.experts.controller import CartesianController
-from sb3_extract.envs.experts.plans import PlanParams, Waypoint, make_plan
+from sb3_extract.envs.experts.plans import SETTLE_RATE, PlanParams, Waypoint, make_plan
 from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done, validate_tasks
 
 #: arm joints perturbed at the start (+-rad) and kettle xy perturbation (+-m) used for robustness and variety
 ARM_PERTURBATION = 0.1
 KETTLE_PERTURBATION = 0.02
+#: default weight of the previous action in the expert's action smoothing (see :class:`KitchenExpert`)
+ACTION_SMOOTHING = 0.6
 
 
 def _kitchen_env(env: Any) -> KitchenTaskEnv:
@@ -62,6 +64,9 @@ class KitchenExpert:
     :param variation: scale of the plan randomisation (0: nominal plans)
     :param action_noise: standard deviation of the Gaussian noise added to actions (before clipping)
     :param retries: how many times a failed subtask plan is restarted
+    :param smoothing: weight ``beta`` of the previous action in an exponential smoothing of the actions,
+        ``a_t = (1 - beta) a_t^{ctrl} + beta a_{t-1}``: at contact speeds the controller's output oscillates from step
+        to step, and the smoothing damps that (0: off). It lags the controller by about ``beta / (1 - beta)`` steps
     """
 
     def __init__(
@@ -72,6 +77,7 @@ class KitchenExpert:
         variation: float = 1.0,
         action_noise: float = 0.0,
         retries: int = 2,
+        smoothing: float = ACTION_SMOOTHING,
     ) -> None:
         self.env = _kitchen_env(env)
         self.tasks = validate_tasks(tasks)
@@ -79,6 +85,9 @@ class KitchenExpert:
         self.variation = float(variation)
         self.action_noise = float(action_noise)
         self.retries = int(retries)
+        if not 0.0 <= smoothing < 1.0:
+            raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
+        self.smoothing = float(smoothing)
         self.controller = CartesianController(
             self.env.model, self.env.data, joint_limits=self.env.kitchen.robot_env.robot_pos_bound[:7]
         )
@@ -90,7 +99,9 @@ class KitchenExpert:
         self._plan: list[Waypoint] = []
         self._phase = 0
         self._phase_steps = 0
+        self._last_error = np.inf
         self._attempts = 0
+        self._last_action: np.ndarray | None = None
         self.finished = False
 
     @property
@@ -110,6 +121,7 @@ class KitchenExpert:
         self._plan = make_plan(task, model, data, params, site, rng=self.rng if self.variation > 0 else None)
         self._phase = 0
         self._phase_steps = 0
+        self._last_error = np.inf
 
     def _phase_finished(self, wp: Waypoint, pos: np.ndarray, rot: np.ndarray) -> bool:
         if self._phase_steps >= wp.max_steps:
@@ -120,10 +132,12 @@ class KitchenExpert:
             return bool(wp.until(self.env.data))
         if wp.joint_target is not None:
             return float(np.max(np.abs(self.env.data.qpos[:7] - self._joint_target(wp)))) < wp.tol
-        if wp.until is not None:
-            return bool(wp.until(self.env.data))
         err_p, err_r = self.controller.pose_error(pos, rot)
-        return err_p < wp.tol and err_r < 10 * wp.tol
+        if err_p < wp.tol and err_r < 10 * wp.tol:
+            return True
+        # settled short of the target (see Waypoint.settle)
+        previous, self._last_error = self._last_error, err_p
+        return wp.settle > 0 and self._phase_steps >= 3 and err_p < wp.settle and previous - err_p < SETTLE_RATE
 
     def _advance_task(self) -> None:
         self.task_index += 1
@@ -139,6 +153,16 @@ class KitchenExpert:
         :param observation: ignored (the expert reads the simulator; the env's latest joint reading is used)
         :return: action in [-1, 1]^9
         """
+        action = self._smooth(self._act())
+        self._last_action = action
+        return action
+
+    def _smooth(self, action: np.ndarray) -> np.ndarray:
+        if self._last_action is None:
+            return action
+        return (1.0 - self.smoothing) * action + self.smoothing * self._last_action
+
+    def _act(self) -> np.ndarray:
         data = self.env.data
         while True:
             if self.finished:
@@ -159,6 +183,7 @@ class KitchenExpert:
             if self._phase_finished(wp, pos, rot):
                 self._phase += 1
                 self._phase_steps = 0
+                self._last_error = np.inf
                 continue
             break
         self._phase_steps += 1

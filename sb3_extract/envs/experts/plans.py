@@ -25,11 +25,27 @@ KNOB_DEPTH = 0.036
 KNOB_LEAD = 0.6
 #: tilt (rad, + up) of the gripper when grasping each knob; level worked best for both (tried -0.2..0.1)
 KNOB_PITCH = {"knob2_site": 0.0, "knob4_site": 0.0}
+#: knob angles (rad) well inside the completion threshold (goals -0.88 / -0.92, done within 0.3) and the knob speed
+#: (rad/s) below which a done knob counts as no longer turning
+KNOB_DONE = {"knob2_site": -0.7, "knob4_site": -0.74}
+KNOB_STILL = 0.1
 KETTLE_POSTURE_GAIN = 0.2
 #: pre-grasp stand-off along the approach axis (m)
 STANDOFF = 0.12
 #: how close (m) the hand must be to the grasp point before the fingers close (an off-centre bar slips)
 APPROACH_TOL = 0.007
+#: the grasp approach also ends when the hand settles within this distance (m) of the grasp point: the fingers touch
+#: the handle (kettle: 8 mm, knobs: 2-3 cm short of the nominal point; both grasps hold)
+APPROACH_SETTLE = 0.035
+#: a settled phase's pose error shrinks by less than this (m) per step
+SETTLE_RATE = 0.0005
+#: end-effector speeds (m/s): free moves between objects run at the action limit anyway; these are the contact phases
+#: (grasp approach, pulls and pushes, kettle carry), close to what the arm does without losing its grip
+APPROACH_SPEED = 0.45
+KETTLE_APPROACH_SPEED = 0.25
+PULL_SPEED = 0.45
+CARRY_SPEED = 0.55
+RETREAT_SPEED = 0.6
 
 PoseFn = Callable[[Any], tuple[np.ndarray, np.ndarray]]
 
@@ -54,6 +70,9 @@ class Waypoint:
     :param joint_target: if given, the phase moves the arm in joint space to these 7 angles, or to
         ``joint_target(data)`` (``pose`` is ignored)
     :param ramp: accelerate over this many steps and slow down near the target (a carried kettle swings on its handle)
+    :param settle: a pose phase also ends once the hand has settled within this distance (m) of its target, its pose
+        error shrinking by less than :data:`SETTLE_RATE` per step: blocked by contact (fingers on a handle, a kettle on
+        a grate), the hand gets no closer, and waiting for the timeout only adds still frames. 0: off
     """
 
     name: str
@@ -70,6 +89,7 @@ class Waypoint:
     rest: np.ndarray | None = None
     joint_target: np.ndarray | Callable[[Any], np.ndarray] | None = None
     noise_scale: float = 1.0
+    settle: float = 0.0
 
 
 @dataclass
@@ -118,7 +138,7 @@ def _approach(
     shift: np.ndarray | None = None,
     depth: float = GRASP_DEPTH,
     pre_tol: float = 0.03,
-    approach_speed: float = 0.3,
+    approach_speed: float = APPROACH_SPEED,
     precise: bool = False,
 ) -> list[Waypoint]:
     # stand off on the approach axis, then slide in so that the handle sits between the pads
@@ -136,7 +156,8 @@ def _approach(
             gripper=gripper,
             speed=approach_speed * s,
             tol=APPROACH_TOL,
-            max_steps=30,
+            max_steps=25,
+            settle=APPROACH_SETTLE,
             noise_scale=0.2 if precise else 1.0,
         ),
     ]
@@ -154,7 +175,7 @@ def _retreat(data: Any, site_id: int, rot: np.ndarray, distance: float, speed: f
             state["rot"] = d.site_xmat[site_id].reshape(3, 3).copy()
         return state["pos"], state["rot"]
 
-    return Waypoint("retreat", pose, gripper=1.0, speed=speed, tol=0.02, max_steps=20)
+    return Waypoint("retreat", pose, gripper=1.0, speed=speed, tol=0.02, max_steps=20, settle=0.04)
 
 
 def _door_plan(
@@ -172,7 +193,7 @@ def _door_plan(
     yaw_gain: float = 1.0,
     pitch: float = 0.0,
     lead: float = 0.3,
-    pull_speed: float = 0.3,
+    pull_speed: float = PULL_SPEED,
 ) -> list[Waypoint]:
     """
     Grasp a vertical door handle from the side, the fingers either side of the bar along the door's normal (so the
@@ -209,7 +230,7 @@ def _door_plan(
 
     plan.append(Waypoint("pull", pull, gripper=0.0, speed=pull_speed * p.speed_scale, max_steps=70, until=opened))
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
-    plan.append(_retreat(data, ee_site, rot0, 0.12, 0.4 * p.speed_scale))
+    plan.append(_retreat(data, ee_site, rot0, 0.12, RETREAT_SPEED * p.speed_scale))
     return plan
 
 
@@ -268,11 +289,16 @@ def plan_slide_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> li
 
     plan.append(
         Waypoint(
-            "pull", pull, gripper=0.0, speed=0.3 * p.speed_scale, max_steps=50, until=lambda d: d.qpos[19] >= target - 0.02
+            "pull",
+            pull,
+            gripper=0.0,
+            speed=PULL_SPEED * p.speed_scale,
+            max_steps=50,
+            until=lambda d: d.qpos[19] >= target - 0.02,
         )
     )
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
-    plan.append(_retreat(data, ee_site, rot, 0.12, 0.4 * p.speed_scale))
+    plan.append(_retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * p.speed_scale))
     return plan
 
 
@@ -303,19 +329,14 @@ def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_si
         q[6] += angle0 - ahead
         return q
 
-    plan.append(
-        Waypoint(
-            "turn",
-            plan[-1].pose,
-            gripper=0.0,
-            speed=0.0,
-            max_steps=45,
-            joint_target=turn,
-            until=lambda d: d.qpos[qadr] <= target + 0.03,
-        )
-    )
+    def turned(d: Any) -> bool:
+        # at the goal, or done and no longer turning (joint 7 at its limit, or the bar slipping in the fingers)
+        angle = float(d.qpos[qadr])
+        return angle <= target + 0.03 or (angle <= KNOB_DONE[site] and abs(float(d.qvel[qadr])) < KNOB_STILL)
+
+    plan.append(Waypoint("turn", plan[-1].pose, gripper=0.0, speed=0.0, max_steps=30, joint_target=turn, until=turned))
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
-    plan.append(_retreat(data, ee_site, rot0, 0.12, 0.4 * p.speed_scale))
+    plan.append(_retreat(data, ee_site, rot0, 0.12, RETREAT_SPEED * p.speed_scale))
     return plan
 
 
@@ -339,11 +360,17 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
     s = p.speed_scale
     return [
         Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.8 * s, tol=0.03, max_steps=45, angular_speed=2.5 * s),
-        Waypoint("approach", _fixed(start, rot), gripper=0.0, speed=0.3 * s, tol=0.007, max_steps=25),
+        Waypoint("approach", _fixed(start, rot), gripper=0.0, speed=APPROACH_SPEED * s, tol=0.007, max_steps=25, settle=APPROACH_SETTLE),
         Waypoint(
-            "push", _fixed(end, rot), gripper=0.0, speed=0.3 * s, tol=0.01, max_steps=35, until=lambda d: d.qpos[17] <= -0.62
+            "push",
+            _fixed(end, rot),
+            gripper=0.0,
+            speed=PULL_SPEED * s,
+            tol=0.01,
+            max_steps=35,
+            until=lambda d: d.qpos[17] <= -0.62,
         ),
-        _retreat(data, ee_site, rot, 0.12, 0.4 * s),
+        _retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * s),
     ]
 
 
@@ -360,7 +387,7 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
     # (the upper finger also sags 3 mm under gravity, hence the grasp point 2 mm above the bar's axis), slowly and with
     # little action noise
     handle = handle + np.array([0.0, 0.0, 0.002])
-    plan = _approach(model, data, handle, rot, p, gripper=1.0, pre_tol=0.005, approach_speed=0.15, precise=True)
+    plan = _approach(model, data, handle, rot, p, gripper=1.0, pre_tol=0.005, approach_speed=KETTLE_APPROACH_SPEED, precise=True)
     plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=7, min_steps=7))
     # where the kettle body goes (goal -0.23, 0.75) and the handle's offset from the body
     body = data.body("kettle").xpos.copy()
@@ -371,20 +398,28 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
     lift = np.array([0.0, 0.0, 0.07])
     s = p.speed_scale
     plan += [
-        Waypoint("lift", _fixed(grasp + lift, rot), gripper=0.0, speed=0.3 * s, tol=0.015, max_steps=20),
+        Waypoint("lift", _fixed(grasp + lift, rot), gripper=0.0, speed=0.4 * s, tol=0.015, max_steps=20, settle=0.03),
         Waypoint(
-            "carry", _fixed(goal_body + grip_offset + lift, rot), gripper=0.0, speed=0.4 * s, tol=0.015, max_steps=45, ramp=6
+            "carry",
+            _fixed(goal_body + grip_offset + lift, rot),
+            gripper=0.0,
+            speed=CARRY_SPEED * s,
+            tol=0.015,
+            max_steps=40,
+            ramp=6,
+            settle=0.04,
         ),
         Waypoint(
             "place",
             _fixed(goal_body + grip_offset + np.array([0.0, 0.0, 0.005]), rot),
             gripper=0.0,
-            speed=0.15,
+            speed=0.25,
             tol=0.008,
             max_steps=20,
+            settle=0.02,
         ),
         Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5),
-        _retreat(data, ee_site, rot, 0.12, 0.4 * s, lift=0.03),
+        _retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * s, lift=0.03),
     ]
     # carrying with the wrist rolled drifts towards joint 2's limit: hold the posture more firmly
     for wp in plan:
