@@ -1,9 +1,15 @@
 """Scripted Franka Kitchen demonstrations saved as a local Minari dataset (our stand-in for D4RL kitchen-mixed).
 
 Each episode does four subtasks in one of :data:`DATASET_ORDERS`: never the target order (microwave, kettle, bottom
-burner, light switch), but every consecutive pair of the target appears in some order, so the target can be solved by
-recombining skills, as with kitchen-mixed. Variety comes from start perturbations (arm joints +-0.1 rad, kettle
-+-2 cm), randomised waypoints and speeds and Gaussian action noise.
+burner, light switch), but every consecutive pair of the target appears in some order *in the target's context* (the
+target's earlier subtasks already done), so the target can be solved by recombining skills, as with kitchen-mixed.
+Variety comes from start perturbations (arm joints +-0.1 rad, kettle +-2 cm), randomised waypoints and speeds and
+Gaussian action noise.
+
+By default the data is clean: the expert does not retry a failed subtask, and an episode ends where the failed
+attempt began (``keep_failures=True`` keeps the failed attempts, the retries and what follows them, for robustness
+studies). :func:`generator_config` names everything that decides the data (with :data:`GENERATOR_VERSION`); cache
+keys are built from it.
 
 Per step the dataset holds ``observations`` (59-d), ``actions`` (9-d), ``rewards`` (+1 per subtask of the episode's
 order completed in order), ``terminations`` (all four done), ``truncations`` and ``infos`` with the same keys at
@@ -14,7 +20,8 @@ reset and step:
 - ``tasks_completed``: subtasks of the order done so far;
 - ``subtask``: index in :data:`~sb3_extract.envs.kitchen.ALL_SUBTASKS` of the subtask the expert works on next
   (-1 once finished);
-- ``is_success``: all four done.
+- ``is_success``: all four done;
+- ``attempt``: how many failed attempts of the current subtask came before this frame's (0 in clean data).
 
 Generation runs one process per worker, one seed per episode (``SeedSequence([seed, episode])``): the dataset is the
 same for a given seed whatever the number of workers. It is written under a temporary name and renamed.
@@ -44,6 +51,7 @@ from sb3_extract.envs.kitchen import (
     TARGET_TASKS,
     KitchenTaskEnv,
     register_envs,
+    subtask_done,
     validate_tasks,
 )
 
@@ -52,10 +60,14 @@ DEFAULT_DATASET_ID = "sb3_extract/kitchen-scripted-v0"
 #: the Minari kitchen spec's episode length
 MAX_EPISODE_STEPS = 450
 DEFAULT_EPISODES = 600
+#: bump when the expert or the generator changes the data it makes (part of :func:`generator_config`)
+GENERATOR_VERSION = 2
 
 #: four-subtask orders of the dataset (kitchen-mixed-like); see :func:`check_orders`. Orders ending slide > hinge after the
 #: kettle ran out of the 450 steps too often (52-70 % complete) and were left out; the hinge door comes last, after the
-#: slide cabinet, which its open door would block.
+#: slide cabinet, which its open door would block. The last two give the target's context: the bottom burner after the
+#: microwave and the kettle, and the light switch right after it there. Kettle > microwave > bottom burner > light
+#: switch is the only order other than the target itself with the second, so it is listed twice (twice the episodes).
 DATASET_ORDERS: tuple[tuple[str, ...], ...] = (
     ("microwave", "kettle", "top burner", "light switch"),
     ("microwave", "kettle", "light switch", "slide cabinet"),
@@ -65,6 +77,9 @@ DATASET_ORDERS: tuple[tuple[str, ...], ...] = (
     ("microwave", "bottom burner", "light switch", "slide cabinet"),
     ("kettle", "top burner", "bottom burner", "light switch"),
     ("bottom burner", "light switch", "slide cabinet", "hinge cabinet"),
+    ("microwave", "kettle", "bottom burner", "top burner"),
+    ("kettle", "microwave", "bottom burner", "light switch"),
+    ("kettle", "microwave", "bottom burner", "light switch"),
 )
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -76,8 +91,8 @@ def check_orders(orders: Sequence[Sequence[str]], target: Sequence[str] = TARGET
 
     :param orders: subtask orders
     :param target: the target order
-    :raises ValueError: if an order is invalid, equals the target, or a consecutive pair of the target never
-        appears consecutively in any order
+    :raises ValueError: if an order is invalid, equals the target, a consecutive pair of the target never appears
+        consecutively in any order, or never in the target's context (see :func:`missing_context`)
     """
     if len(orders) == 0:
         raise ValueError("No subtask orders given")
@@ -89,6 +104,51 @@ def check_orders(orders: Sequence[Sequence[str]], target: Sequence[str] = TARGET
     missing = [(a, b) for a, b in zip(target, target[1:], strict=False) if (a, b) not in pairs]
     if missing:
         raise ValueError(f"Consecutive target pairs {missing} appear in no dataset order: the target cannot be recombined")
+    out_of_context = missing_context(orders, target)
+    if out_of_context:
+        raise ValueError(
+            f"Consecutive target pairs {out_of_context} never appear with the target's earlier subtasks done before them: "
+            "the data would not show them in the state the target reaches them in"
+        )
+
+
+def missing_context(orders: Sequence[Sequence[str]], target: Sequence[str] = TARGET_TASKS) -> list[tuple[str, str]]:
+    """
+    The target's consecutive pairs ``(target[i-1], target[i])`` that no order does consecutively *after* all of
+    ``target[:i-1]`` (in any order): e.g. bottom burner -> light switch with the microwave and the kettle done before.
+
+    :param orders: subtask orders
+    :param target: the target order
+    :return: the pairs without such an order (empty: the context is covered)
+    """
+    missing = []
+    for i in range(1, len(target)):
+        pair, before = (target[i - 1], target[i]), set(target[: i - 1])
+        found = any((o[j], o[j + 1]) == pair and before <= set(o[:j]) for o in orders for j in range(len(o) - 1))
+        if not found:
+            missing.append(pair)
+    return missing
+
+
+def generator_config(
+    orders: Sequence[Sequence[str]] = DATASET_ORDERS,
+    max_steps: int = MAX_EPISODE_STEPS,
+    action_noise: float = 0.03,
+    variation: float = 1.0,
+    keep_failures: bool = False,
+) -> dict[str, Any]:
+    """
+    Everything besides the episode count and seed that decides the generated data, with :data:`GENERATOR_VERSION`:
+    a changed expert or generator changes this, so caches keyed on it never hand out stale data.
+    """
+    return {
+        "generator_version": GENERATOR_VERSION,
+        "orders": [list(o) for o in orders],
+        "max_steps": int(max_steps),
+        "action_noise": float(action_noise),
+        "variation": float(variation),
+        "keep_failures": bool(keep_failures),
+    }
 
 
 check_orders(DATASET_ORDERS)
@@ -117,12 +177,13 @@ def _episode_env(max_steps: int) -> KitchenTaskEnv:
     return env
 
 
-def _info(env: KitchenTaskEnv, subtask: str | None, completed: int, n_tasks: int) -> dict[str, Any]:
+def _info(env: KitchenTaskEnv, subtask: str | None, completed: int, n_tasks: int, attempt: int) -> dict[str, Any]:
     return {
         "sim_state": env.get_sim_state(),
         "tasks_completed": int(completed),
         "subtask": -1 if subtask is None else ALL_SUBTASKS.index(subtask),
         "is_success": completed == n_tasks,
+        "attempt": int(attempt),
     }
 
 
@@ -133,6 +194,7 @@ def generate_episode(
     max_steps: int = MAX_EPISODE_STEPS,
     action_noise: float = 0.03,
     variation: float = 1.0,
+    keep_failures: bool = False,
 ) -> dict[str, Any]:
     """
     Roll out the scripted expert for one episode.
@@ -143,8 +205,11 @@ def generate_episode(
     :param max_steps: step limit
     :param action_noise: Gaussian action noise of the expert
     :param variation: plan randomisation scale
+    :param keep_failures: let the expert retry failed subtasks (twice) and go on after a subtask it gave up on;
+        otherwise the episode ends where a failed attempt began (if that leaves at least one step)
     :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
-        ``truncations``, ``infos``) plus ``seed`` and ``order``
+        ``truncations``, ``infos``) plus ``seed``, ``order`` and ``wasted`` (steps of attempts that ended without
+        their subtask done)
     """
     from sb3_extract.envs.experts import KitchenExpert, perturb_start
 
@@ -155,11 +220,23 @@ def generate_episode(
     env.set_tasks(order)
     env.reset(seed=env_seed)
     obs = perturb_start(env, rng)
-    expert = KitchenExpert(env, order, rng=rng, variation=variation, action_noise=action_noise)
+    expert = KitchenExpert(
+        env, order, rng=rng, variation=variation, action_noise=action_noise, retries=2 if keep_failures else 0
+    )
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
-    infos = [_info(env, expert.current_task, 0, len(order))]
+    infos = [_info(env, expert.current_task, 0, len(order), 0)]
+    attempt_start, attempt_key, wasted, cut = 0, (0, 0), 0, None
     for t in range(max_steps):
         action = expert.act()
+        key = (expert.task_index, expert._attempts)
+        if key != attempt_key:
+            # the attempt that produced the steps attempt_start..t-1 has ended (the expert moved on inside act())
+            if not subtask_done(env.data.qpos, order[attempt_key[0]]):
+                wasted += t - attempt_start
+                if not keep_failures and attempt_start > 0:
+                    cut = attempt_start
+                    break
+            attempt_start, attempt_key = t, key
         obs, reward, terminated, truncated, info = env.step(action)
         # the expert gave up (all retries spent) with subtasks left: end the episode as truncated
         truncated = bool(truncated or (expert.finished and not terminated) or t == max_steps - 1)
@@ -168,9 +245,18 @@ def generate_episode(
         rewards.append(reward)
         terminations.append(bool(terminated))
         truncations.append(truncated and not terminated)
-        infos.append(_info(env, expert.current_task, info["tasks_completed"], len(order)))
+        infos.append(_info(env, expert.current_task, info["tasks_completed"], len(order), expert._attempts))
         if terminated or truncated:
+            if not terminated and expert.current_task is not None and not keep_failures and attempt_start > 0:
+                # out of steps mid-attempt: a failed tail as well
+                wasted += len(actions) - attempt_start
+                cut = attempt_start
             break
+    if cut is not None:
+        observations, infos = observations[: cut + 1], infos[: cut + 1]
+        actions, rewards, terminations, truncations = actions[:cut], rewards[:cut], terminations[:cut], truncations[:cut]
+        truncations[-1] = True
+        wasted = 0
     return {
         "observations": np.asarray(observations, dtype=np.float64),
         "actions": np.asarray(actions, dtype=np.float64),
@@ -180,6 +266,7 @@ def generate_episode(
         "infos": {key: np.asarray([i[key] for i in infos]) for key in infos[0]},
         "seed": env_seed,
         "order": tuple(order),
+        "wasted": int(wasted),
     }
 
 
@@ -247,6 +334,7 @@ def generate_kitchen_dataset(
     overwrite: bool = False,
     verbose: bool = False,
     progress: bool = False,
+    keep_failures: bool = False,
 ) -> Path:
     """
     Generate the scripted kitchen dataset.
@@ -263,6 +351,7 @@ def generate_kitchen_dataset(
     :param overwrite: replace an existing dataset at ``out``
     :param verbose: print progress
     :param progress: show a progress bar of the generated episodes
+    :param keep_failures: keep failed attempts, retries and what follows them (see :func:`generate_episode`)
     :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
     :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
     """
@@ -278,7 +367,9 @@ def generate_kitchen_dataset(
     final, dataset_id = _resolve_target(out)
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} already exists: pass overwrite=True (--overwrite) or choose another path")
-    jobs = [(i, seed, tuple(orders[i % len(orders)]), max_steps, action_noise, variation) for i in range(episodes)]
+    jobs = [
+        (i, seed, tuple(orders[i % len(orders)]), max_steps, action_noise, variation, keep_failures) for i in range(episodes)
+    ]
     start = time.time()
     from tqdm.auto import tqdm
 
@@ -310,6 +401,7 @@ def generate_kitchen_dataset(
     ]
     steps = int(sum(len(r["actions"]) for r in results))
     successes = int(sum(bool(r["infos"]["is_success"][-1]) for r in results))
+    wasted = int(sum(r["wasted"] for r in results))
     # write under a temporary Minari root beside the target, then move the finished folder into place
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp_root = final.parent / f".{final.name}.tmp-{os.getpid()}"
@@ -332,12 +424,10 @@ def generate_kitchen_dataset(
                     "episodes": episodes,
                     "steps": steps,
                     "successes": successes,
+                    "wasted_steps": wasted,
                     "seed": seed,
                     "workers": workers,
-                    "orders": [list(o) for o in orders],
-                    "max_steps": max_steps,
-                    "action_noise": action_noise,
-                    "variation": variation,
+                    **generator_config(orders, max_steps, action_noise, variation, keep_failures),
                     "seconds": elapsed,
                     "steps_per_second": steps / max(elapsed, 1e-9),
                 },
@@ -450,6 +540,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--max-steps", type=int, default=MAX_EPISODE_STEPS)
     parser.add_argument("--action-noise", type=float, default=0.03)
     parser.add_argument("--overwrite", action="store_true")
+    parser.add_argument("--keep-failures", action="store_true", help="keep failed attempts and retries (robustness studies)")
     args = parser.parse_args(argv)
     generate_kitchen_dataset(
         args.out,
@@ -460,6 +551,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         action_noise=args.action_noise,
         overwrite=args.overwrite,
         verbose=True,
+        keep_failures=args.keep_failures,
     )
 
 

@@ -360,7 +360,15 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
     s = p.speed_scale
     return [
         Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.8 * s, tol=0.03, max_steps=45, angular_speed=2.5 * s),
-        Waypoint("approach", _fixed(start, rot), gripper=0.0, speed=APPROACH_SPEED * s, tol=0.007, max_steps=25, settle=APPROACH_SETTLE),
+        Waypoint(
+            "approach",
+            _fixed(start, rot),
+            gripper=0.0,
+            speed=APPROACH_SPEED * s,
+            tol=0.007,
+            max_steps=25,
+            settle=APPROACH_SETTLE,
+        ),
         Waypoint(
             "push",
             _fixed(end, rot),
@@ -387,7 +395,9 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
     # (the upper finger also sags 3 mm under gravity, hence the grasp point 2 mm above the bar's axis), slowly and with
     # little action noise
     handle = handle + np.array([0.0, 0.0, 0.002])
-    plan = _approach(model, data, handle, rot, p, gripper=1.0, pre_tol=0.005, approach_speed=KETTLE_APPROACH_SPEED, precise=True)
+    plan = _approach(
+        model, data, handle, rot, p, gripper=1.0, pre_tol=0.005, approach_speed=KETTLE_APPROACH_SPEED, precise=True
+    )
     plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=7, min_steps=7))
     # where the kettle body goes (goal -0.23, 0.75) and the handle's offset from the body
     body = data.body("kettle").xpos.copy()
