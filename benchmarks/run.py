@@ -88,7 +88,7 @@ def load_config(path: str | os.PathLike) -> dict[str, Any]:
         bad = sorted(set(config[section]) - keys)
         if bad:
             raise ValueError(f"{path}: unknown keys {bad} in section {section!r}; known: {sorted(keys)}")
-    config["dataset"] = {"episodes": 300, "seed": 0, "workers": 2, "max_steps": 450, **config["dataset"]}
+    config["dataset"] = {"episodes": 600, "seed": 0, "workers": 2, "max_steps": 450, **config["dataset"]}
     config["env"] = {"max_episode_steps": 280, "gamma": 0.99, **config["env"]}
     return config
 
@@ -129,7 +129,9 @@ def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None
         kitchen_data.load_kitchen_dataset(path)  # FileNotFoundError / ValueError naming the problem
         return path
     spec = config["dataset"]
-    path = cache / f"dataset_e{spec['episodes']}_s{spec['seed']}"
+    # the generator's version and settings are in the key: a changed expert never reuses data made by an older one
+    generator = kitchen_data.generator_config(max_steps=int(spec["max_steps"]))
+    path = cache / f"dataset_e{spec['episodes']}_s{spec['seed']}_g{short_hash(generator)}"
     if path.exists():
         kitchen_data.load_kitchen_dataset(path)
         return path

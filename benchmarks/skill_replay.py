@@ -5,7 +5,9 @@ For each dataset episode, from the episode's recorded initial simulator state, t
 the kitchen with the episode's own subtask order:
 
 - ``data``: the subtasks the (closed-loop) expert completed when the episode was recorded;
-- ``raw``: the recorded actions replayed open loop (the env's observation noise makes a replay diverge);
+- ``raw``: the recorded actions replayed open loop. The env is reset with the episode's recorded seed before its
+  recorded start state is restored, so its observation noise repeats too, and the replay reproduces a generated
+  episode exactly (datasets without recorded seeds fall back to the episode index, and a replay then diverges);
 - ``skills``: every extracted segment cut into windows of the library's maximum length, each window encoded by the
   library's argument encoder (posterior mean ``z``) and decoded by its decoder, ``(d, z)`` exactly as the data
   labels them. RL can only do as well as this where it picks the same skills, though it can pick other arguments.
@@ -84,6 +86,12 @@ def replay(order: list[str], sim_state: np.ndarray, plan: np.ndarray, robot_nois
         env.close()
 
 
+def episode_seeds(dataset: Any) -> list[int]:
+    """The env seed each episode was recorded with (Minari's episode metadata), or the episode index without one."""
+    metadata = dataset.storage.get_episode_metadata(range(dataset.total_episodes))
+    return [index if m.get("seed") is None else int(m["seed"]) for index, m in enumerate(metadata)]
+
+
 def evaluate(library_path: str, dataset_path: str, extraction_path: str, episodes: int, robot_noise: float) -> dict:
     """Replay the first ``episodes`` complete-order episodes; returns per-episode results and the means."""
     import torch as th
@@ -105,6 +113,7 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
                          f"{dataset.total_episodes} episodes: pass the extraction made from this dataset")
     results: list[dict[str, Any]] = []
     windows: list[dict[str, float]] = []
+    seeds = episode_seeds(dataset)
     for index, episode in enumerate(dataset.iterate_episodes()):
         if len(results) == episodes:
             break
@@ -115,8 +124,8 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
         sim_state = np.asarray(episode.infos["sim_state"][0])
         results.append({
             "episode": index, "order": order, "data": int(episode.infos["tasks_completed"][-1]),
-            "raw": replay(order, sim_state, actions, robot_noise, seed=index),
-            "skills": replay(order, sim_state, plan, robot_noise, seed=index),
+            "raw": replay(order, sim_state, actions, robot_noise, seed=seeds[index]),
+            "skills": replay(order, sim_state, plan, robot_noise, seed=seeds[index]),
         })
         windows.extend(stats)
         print(json.dumps(results[-1]), flush=True)

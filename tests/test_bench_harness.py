@@ -90,7 +90,7 @@ def test_sweep_report_and_resume(tmp_path):
     # shared artifacts are cached once under the results folder
     cache = out / "cache"
     assert (cache / ".gitignore").read_text().splitlines()[-1] == "*"
-    assert len(list(cache.glob("dataset_e3_s0"))) == 1
+    assert len(list(cache.glob("dataset_e3_s0_g*"))) == 1
     assert len(list(cache.glob("library_extract_*/final_library"))) == 1
     assert len(list(cache.glob("library_spirl_*/final_library"))) == 1
 
@@ -120,7 +120,8 @@ def test_sweep_report_and_resume(tmp_path):
     # skill_replay.py on the sweep's cached dataset, extraction and EXTRACT library
     replay = _load_script("skill_replay.py")
     library = str(next(cache.glob("library_extract_*/final_library")))
-    result = replay.evaluate(library, str(cache / "dataset_e3_s0"), str(next(cache.glob("extraction_*"))), 2, 0.01)
+    dataset = str(next(cache.glob("dataset_e3_s0_g*")))
+    result = replay.evaluate(library, dataset, str(next(cache.glob("extraction_*"))), 2, 0.01)
     assert result["episodes"] == 2 and [r["episode"] for r in result["results"]] == [0, 1]
     for r in result["results"]:
         assert all(0 <= r[key] <= 4 for key in ("data", "raw", "skills"))
@@ -134,6 +135,55 @@ def test_sweep_report_and_resume(tmp_path):
     skills = priors["deterministic"]["skills"]
     assert all(seq and all(0 <= k < 2 for k in seq) for seq in skills)
     assert replay.prior_rollouts(library, 2, max_episode_steps=25)["deterministic"]["skills"] == skills
+
+
+def test_raw_replay_reproduces_generated_episodes(tmp_path):
+    # reset with the recorded seed, then the recorded start state: the recorded actions give the recorded completions
+    import numpy as np
+
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS
+    from sb3_extract.envs.kitchen_data import generate_kitchen_dataset, load_kitchen_dataset
+
+    replay = _load_script("skill_replay.py")
+    # the first three orders start with the microwave: done within 90 steps
+    path = generate_kitchen_dataset(tmp_path / "kitchen", episodes=3, seed=3, workers=1, max_steps=90)
+    dataset = load_kitchen_dataset(path)
+    seeds = replay.episode_seeds(dataset)
+    assert len(set(seeds)) == 3
+    recorded = []
+    for index, episode in enumerate(dataset.iterate_episodes()):
+        order = [ALL_SUBTASKS[s] for s in dict.fromkeys(episode.infos["subtask"].tolist()) if s >= 0]
+        completed = int(episode.infos["tasks_completed"][-1])
+        recorded.append(completed)
+        raw = replay.replay(order, episode.infos["sim_state"][0], episode.actions, 0.01, seed=seeds[index])
+        assert raw == completed
+    assert sum(recorded) >= 2  # the check is not vacuous: subtasks were done
+
+
+def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
+    # data made by another generator version (or by the old, unversioned key) is never reused: a new folder is made
+    from sb3_extract.envs import kitchen_data
+
+    made: list[Path] = []
+
+    def fake_generate(path, **kwargs):
+        (Path(path) / "data").mkdir(parents=True)
+        made.append(Path(path))
+        return Path(path)
+
+    monkeypatch.setattr(kitchen_data, "generate_kitchen_dataset", fake_generate)
+    monkeypatch.setattr(kitchen_data, "load_kitchen_dataset", lambda path: None)
+    config = {"dataset": {"episodes": 3, "seed": 0, "workers": 1, "max_steps": 60}}
+    (tmp_path / "dataset_e3_s0").mkdir()  # a stale cache under the old key
+    first = harness.prepare_dataset(tmp_path, config, None)
+    assert made == [first] and first.name.startswith("dataset_e3_s0_g")
+    assert harness.prepare_dataset(tmp_path, config, None) == first and len(made) == 1  # same generator: reused
+    monkeypatch.setattr(kitchen_data, "GENERATOR_VERSION", kitchen_data.GENERATOR_VERSION + 1)
+    second = harness.prepare_dataset(tmp_path, config, None)
+    assert second != first and made == [first, second]
+    monkeypatch.setattr(kitchen_data, "generator_source_hash", lambda: "0" * 12)  # an edited expert
+    third = harness.prepare_dataset(tmp_path, config, None)
+    assert third not in (first, second) and len(made) == 3
 
 
 def _write(path: Path, rows: list[tuple]) -> None:

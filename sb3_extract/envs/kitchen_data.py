@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import json
 import multiprocessing as mp
 import os
@@ -130,6 +131,17 @@ def missing_context(orders: Sequence[Sequence[str]], target: Sequence[str] = TAR
     return missing
 
 
+def generator_source_hash() -> str:
+    """SHA-1 (12 hex digits) of the source files that make the data: this module, the kitchen env and the expert."""
+    here = Path(__file__).resolve().parent
+    files = [here / "kitchen_data.py", here / "kitchen.py"] + sorted((here / "experts").glob("*.py"))
+    digest = hashlib.sha1()
+    for path in files:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
 def generator_config(
     orders: Sequence[Sequence[str]] = DATASET_ORDERS,
     max_steps: int = MAX_EPISODE_STEPS,
@@ -138,11 +150,13 @@ def generator_config(
     keep_failures: bool = False,
 ) -> dict[str, Any]:
     """
-    Everything besides the episode count and seed that decides the generated data, with :data:`GENERATOR_VERSION`:
-    a changed expert or generator changes this, so caches keyed on it never hand out stale data.
+    Everything besides the episode count and seed that decides the generated data: :data:`GENERATOR_VERSION`, a hash
+    of the expert's and the generator's source (:func:`generator_source_hash`) and the settings. A changed expert or
+    generator changes it, so caches keyed on it never hand out stale data.
     """
     return {
         "generator_version": GENERATOR_VERSION,
+        "source": generator_source_hash(),
         "orders": [list(o) for o in orders],
         "max_steps": int(max_steps),
         "action_noise": float(action_noise),
