@@ -139,7 +139,6 @@ def test_sweep_report_and_resume(tmp_path):
 
 def test_raw_replay_reproduces_generated_episodes(tmp_path):
     # reset with the recorded seed, then the recorded start state: the recorded actions give the recorded completions
-    import numpy as np
 
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
     from sb3_extract.envs.kitchen_data import generate_kitchen_dataset, load_kitchen_dataset
