@@ -176,9 +176,7 @@ def context_stats(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         in_bb = subtask == bb
         bb_frames += int(np.sum(in_bb))
         frames += int(np.sum(in_bb & context))
-        labels = [int(s) for s in dict.fromkeys(ep["subtask"].tolist()) if s >= 0]
-        order = tuple(ALL_SUBTASKS[s] for s in labels)
-        target_orders += int(order == tuple(TARGET_TASKS))
+        target_orders += int(_episode_order(ep) == tuple(TARGET_TASKS))
         # bottom burner done in context, then the light switch done right after it
         done_seq = _completion_sequence(_full_qpos(ep["observations"]))
         for a, b in zip(done_seq, done_seq[1:], strict=False):
@@ -257,6 +255,16 @@ def load_episodes(path: str) -> list[dict[str, Any]]:
     return out
 
 
+def _episode_order(episode: dict[str, Any]) -> tuple[str, ...]:
+    # the subtasks the episode worked on, completed to the dataset order they begin (an episode cut at a failure or
+    # one whose expert gave up does not show its last subtasks)
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS
+    from sb3_extract.envs.kitchen_data import DATASET_ORDERS
+
+    labels = tuple(ALL_SUBTASKS[s] for s in dict.fromkeys(episode["subtask"].tolist()) if s >= 0)
+    return next((tuple(o) for o in DATASET_ORDERS if tuple(o[: len(labels)]) == labels), labels)
+
+
 def dataset_stats(episodes: list[dict[str, Any]], extraction: bool = True) -> dict[str, Any]:
     """Length, completion per order, context, compressibility (and the default extraction's segments)."""
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
@@ -264,8 +272,7 @@ def dataset_stats(episodes: list[dict[str, Any]], extraction: bool = True) -> di
     lengths = np.array([len(e["actions"]) for e in episodes])
     by_order: dict[str, list[bool]] = defaultdict(list)
     for e in episodes:
-        labels = [int(s) for s in dict.fromkeys(e["subtask"].tolist()) if s >= 0]
-        by_order[" > ".join(ALL_SUBTASKS[s] for s in labels)].append(e["completed"] == 4)
+        by_order[" > ".join(_episode_order(e))].append(e["completed"] == 4)
     groups: dict[Any, list[np.ndarray]] = defaultdict(list)
     for e in episodes:
         for start, end, label in _runs(e["subtask"][:-1]):
@@ -279,7 +286,6 @@ def dataset_stats(episodes: list[dict[str, Any]], extraction: bool = True) -> di
         "mean_subtasks_completed": float(np.mean([e["completed"] for e in episodes])),
         "order_completion": {k: {"episodes": len(v), "complete": float(np.mean(v))} for k, v in sorted(by_order.items())},
         "mean_action_change": float(np.mean([np.abs(np.diff(e["actions"], axis=0)).mean() for e in episodes])),
-        "near_still_share": float(np.mean(np.concatenate([np.abs(e["actions"][:, :7]).max(1) < 0.05 for e in episodes]))),
         "compressibility_by_subtask": window_compressibility(groups),
     }
     if all(e["wasted"] is not None for e in episodes):
