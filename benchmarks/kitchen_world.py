@@ -168,7 +168,7 @@ def context_stats(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     from sb3_extract.envs.kitchen import ALL_SUBTASKS, TARGET_TASKS, subtask_done
 
     bb = ALL_SUBTASKS.index("bottom burner")
-    frames, bb_frames, episodes_bb_light, target_orders = 0, 0, 0, 0
+    frames, bb_frames, episodes_bb_light, target_orders, target_done = 0, 0, 0, 0, 0
     for ep in episodes:
         qpos = _full_qpos(ep["observations"][:-1])
         subtask = ep["subtask"][:-1]
@@ -179,6 +179,7 @@ def context_stats(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         target_orders += int(_episode_order(ep) == tuple(TARGET_TASKS))
         # bottom burner done in context, then the light switch done right after it
         done_seq = _completion_sequence(_full_qpos(ep["observations"]))
+        target_done += int(tuple(t for t, _ in done_seq) == tuple(TARGET_TASKS))
         for a, b in zip(done_seq, done_seq[1:], strict=False):
             if (a[0], b[0]) == ("bottom burner", "light switch"):
                 q = _full_qpos(ep["observations"][a[1]])
@@ -189,6 +190,7 @@ def context_stats(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "bottom_burner_frames_in_context": frames,
         "episodes_bb_then_light_in_context": episodes_bb_light,
         "episodes_with_target_order": target_orders,
+        "episodes_completing_target_in_order": target_done,
     }
 
 
