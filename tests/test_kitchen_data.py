@@ -9,12 +9,14 @@ from sb3_extract.envs.kitchen_data import (
     DATASET_ORDERS,
     check_orders,
     default_dataset_path,
+    generator_config,
+    missing_context,
     generate_episode,
     generate_kitchen_dataset,
     load_kitchen_dataset,
 )
 
-INFO_KEYS = {"sim_state", "tasks_completed", "subtask", "is_success"}
+INFO_KEYS = {"sim_state", "tasks_completed", "subtask", "is_success", "attempt"}
 
 
 @pytest.fixture(scope="module")
@@ -91,6 +93,43 @@ def test_orders_recombine_the_target_without_containing_it():
         check_orders(DATASET_ORDERS + (TARGET_TASKS,))
     with pytest.raises(ValueError, match="appear in no dataset order"):
         check_orders([("kettle", "light switch", "slide cabinet", "hinge cabinet")])
+
+
+def test_orders_cover_the_targets_context():
+    # bottom burner right after the kettle with the microwave done before; light switch right after the bottom burner
+    # with microwave and kettle done before (kettle > microwave > bottom burner > light switch), target itself absent
+    assert missing_context(DATASET_ORDERS) == []
+    assert any(set(o[:2]) == {"microwave", "kettle"} and o[2:] == ("bottom burner", "light switch") for o in DATASET_ORDERS)
+    # the pairs alone are not enough: the orders before this change had every pair but none in context
+    pairs_only = [o for o in DATASET_ORDERS if "bottom burner" not in o[2:]] + [
+        ("kettle", "bottom burner", "top burner", "light switch")
+    ]
+    assert missing_context(pairs_only) == [("kettle", "bottom burner"), ("bottom burner", "light switch")]
+    with pytest.raises(ValueError, match="earlier subtasks done"):
+        check_orders(pairs_only)
+
+
+def test_clean_episode_ends_where_an_unfinished_attempt_began():
+    # microwave first: done by step ~45; the kettle attempt that follows is cut off by the step limit
+    order = DATASET_ORDERS[0]
+    clean = generate_episode(0, 5, order, max_steps=70)
+    kept = generate_episode(0, 5, order, max_steps=70, keep_failures=True)
+    assert len(kept["actions"]) == 70 and kept["wasted"] == 0
+    n = len(clean["actions"])
+    assert 30 < n < 70 and clean["truncations"][-1] and clean["wasted"] == 0
+    assert clean["infos"]["tasks_completed"][-1] == 1 and set(clean["infos"]["attempt"]) == {0}
+    # none of the cut kettle attempt is left
+    assert ALL_SUBTASKS.index("kettle") not in clean["infos"]["subtask"]
+    assert ALL_SUBTASKS.index("kettle") in kept["infos"]["subtask"]
+    assert len(clean["observations"]) == n + 1 and len(clean["infos"]["sim_state"]) == n + 1
+    # the same steps as far as the clean episode goes (no retries in either before the cut)
+    np.testing.assert_array_equal(clean["actions"], kept["actions"][:n])
+
+
+def test_generator_config_names_the_settings():
+    config = generator_config()
+    assert config["generator_version"] >= 2 and len(config["source"]) == 12 and not config["keep_failures"]
+    assert generator_config(keep_failures=True) != config and generator_config(action_noise=0.0) != config
 
 
 def test_default_path_follows_the_environment(monkeypatch, tmp_path):

@@ -75,3 +75,59 @@ def test_expert_rejects_other_envs():
 
     with pytest.raises(ValueError):
         KitchenExpert(gym.make("CartPole-v1"), ("kettle",))
+
+
+def _phase_log(tasks, seed, max_steps):
+    # (task/phase, steps run, max_steps, pose error at the end) of every phase the expert went through
+    env = KitchenTaskEnv(tasks=tasks, max_episode_steps=None)
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    perturb_start(env, rng)
+    expert = KitchenExpert(env, tasks, rng=rng, action_noise=0.0)
+    log, current = [], None
+    for _ in range(max_steps):
+        action = expert.act()
+        if expert.finished:
+            break
+        wp = expert._plan[expert._phase]
+        key = (expert.task_index, expert._attempts, expert._phase)
+        if current is not None and key != current[0]:
+            log.append(current[1])
+        current = (key, (f"{tasks[expert.task_index]}/{wp.name}", expert._phase_steps, wp.max_steps))
+        env.step(action)
+    return log, expert
+
+
+def test_target_order_at_human_pace():
+    # the four target subtasks well within the target task's 280 steps, no phase running into its step limit
+    from sb3_extract.envs.kitchen import TARGET_TASKS
+
+    log, expert = _phase_log(TARGET_TASKS, 30001, 280)
+    assert expert.finished
+    steps = sum(n for _, n, _ in log)
+    assert steps <= 260
+    assert [name for name, n, limit in log if n >= limit and not name.endswith(("grasp", "release"))] == []
+
+
+def test_blocked_approach_ends_when_the_hand_settles():
+    # the fingers touch the kettle's handle about 8 mm short of the grasp point: the approach ends there, not at its
+    # step limit
+    log, _ = _phase_log(("kettle",), 30001, 60)
+    name, steps, limit = next(entry for entry in log if entry[0] == "kettle/approach")
+    assert steps < limit
+
+
+def test_smoothing_damps_action_changes():
+    changes = {}
+    for smoothing in (0.0, 0.6):
+        env = KitchenTaskEnv(tasks=("microwave",))
+        env.reset(seed=2)
+        expert = KitchenExpert(env, ("microwave",), rng=np.random.default_rng(2), smoothing=smoothing)
+        actions = []
+        for _ in range(50):
+            actions.append(expert.act())
+            env.step(actions[-1])
+        changes[smoothing] = np.abs(np.diff(actions, axis=0)).mean()
+    assert changes[0.6] < changes[0.0]
+    with pytest.raises(ValueError, match="smoothing"):
+        KitchenExpert(env, ("microwave",), smoothing=1.0)
