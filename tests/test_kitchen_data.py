@@ -9,11 +9,11 @@ from sb3_extract.envs.kitchen_data import (
     DATASET_ORDERS,
     check_orders,
     default_dataset_path,
-    generator_config,
-    missing_context,
     generate_episode,
     generate_kitchen_dataset,
+    generator_config,
     load_kitchen_dataset,
+    missing_context,
 )
 
 INFO_KEYS = {"sim_state", "tasks_completed", "subtask", "is_success", "attempt"}
