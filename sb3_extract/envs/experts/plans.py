@@ -35,8 +35,8 @@ STANDOFF = 0.12
 #: how close (m) the hand must be to the grasp point before the fingers close (an off-centre bar slips)
 APPROACH_TOL = 0.007
 #: the grasp approach also ends when the hand settles within this distance (m) of the grasp point: the fingers touch
-#: the handle (kettle: 8 mm, knobs: 2-3 cm short of the nominal point; both grasps hold)
-APPROACH_SETTLE = 0.035
+#: the handle (kettle: 8 mm, knobs: 2-6 cm short of the nominal point; the grasps hold)
+APPROACH_SETTLE = 0.06
 #: a settled phase's pose error shrinks by less than this (m) per step
 SETTLE_RATE = 0.0005
 #: end-effector speeds (m/s): free moves between objects run at the action limit anyway; these are the contact phases
@@ -359,7 +359,8 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
     end = lever + np.array([-0.12 * p.goal_scale, -0.03, 0.0]) + p.offset
     s = p.speed_scale
     return [
-        Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.8 * s, tol=0.03, max_steps=45, angular_speed=2.5 * s),
+        # lined up in front of the lever (a hand turned more than 0.15 rad catches the lever's housing on the way in)
+        Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.8 * s, tol=0.015, max_steps=45, angular_speed=2.5 * s),
         Waypoint(
             "approach",
             _fixed(start, rot),
