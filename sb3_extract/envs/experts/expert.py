@@ -15,7 +15,7 @@ from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done, validate_task
 ARM_PERTURBATION = 0.1
 KETTLE_PERTURBATION = 0.02
 #: default weight of the previous action in the expert's action smoothing (see :class:`KitchenExpert`)
-ACTION_SMOOTHING = 0.6
+ACTION_SMOOTHING = 0.7
 
 
 def _kitchen_env(env: Any) -> KitchenTaskEnv:
@@ -160,7 +160,10 @@ class KitchenExpert:
     def _smooth(self, action: np.ndarray) -> np.ndarray:
         if self._last_action is None:
             return action
-        return (1.0 - self.smoothing) * action + self.smoothing * self._last_action
+        beta = self.smoothing
+        if not self.finished and self._phase < len(self._plan) and self._plan[self._phase].smoothing is not None:
+            beta = float(self._plan[self._phase].smoothing)
+        return (1.0 - beta) * action + beta * self._last_action
 
     def _act(self) -> np.ndarray:
         data = self.env.data

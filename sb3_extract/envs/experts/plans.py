@@ -46,6 +46,8 @@ KETTLE_APPROACH_SPEED = 0.25
 PULL_SPEED = 0.45
 CARRY_SPEED = 0.55
 RETREAT_SPEED = 0.6
+#: action smoothing while the kettle is carried (see ``Waypoint.smoothing``)
+KETTLE_SMOOTHING = 0.5
 
 PoseFn = Callable[[Any], tuple[np.ndarray, np.ndarray]]
 
@@ -73,6 +75,7 @@ class Waypoint:
     :param settle: a pose phase also ends once the hand has settled within this distance (m) of its target, its pose
         error shrinking by less than :data:`SETTLE_RATE` per step: blocked by contact (fingers on a handle, a kettle on
         a grate), the hand gets no closer, and waiting for the timeout only adds still frames. 0: off
+    :param smoothing: the expert's action smoothing in this phase (``None``: the expert's own)
     """
 
     name: str
@@ -90,6 +93,7 @@ class Waypoint:
     joint_target: np.ndarray | Callable[[Any], np.ndarray] | None = None
     noise_scale: float = 1.0
     settle: float = 0.0
+    smoothing: float | None = None
 
 
 @dataclass
@@ -435,6 +439,9 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
     # carrying with the wrist rolled drifts towards joint 2's limit: hold the posture more firmly
     for wp in plan:
         wp.posture = KETTLE_POSTURE_GAIN
+        if wp.name in ("lift", "carry", "place"):
+            # the kettle swings on its handle: a lagging (smoothed) hand lets the swing grow
+            wp.smoothing = KETTLE_SMOOTHING
     return plan
 
 
