@@ -137,7 +137,7 @@ def summarise_profiles(rows: list[dict[str, Any]], tasks: Sequence[str]) -> dict
 def cmd_oracle(args: argparse.Namespace) -> dict[str, Any]:
     from sb3_extract.envs.kitchen import TARGET_TASKS
 
-    jobs = [(TARGET_TASKS, 30_000 + s, args.max_steps, 0.0) for s in range(args.seeds)]
+    jobs = [(TARGET_TASKS, args.seed_base + s, args.max_steps, 0.0) for s in range(args.seeds)]
     start = time.time()
     out = summarise_profiles(_map(jobs, args.workers), TARGET_TASKS)
     out["seconds"] = time.time() - start
@@ -400,6 +400,7 @@ def main(argv: list[str] | None = None) -> None:
         p.add_argument("--seeds", type=int, default=100)
         p.add_argument("--max-steps", type=int, default=280)
         p.add_argument("--workers", type=int, default=1)
+        p.add_argument("--seed-base", type=int, default=30_000, help="first seed (oracle)")
     p = sub.add_parser("dataset")
     p.add_argument("--path", required=True)
     p = sub.add_parser("episodes")

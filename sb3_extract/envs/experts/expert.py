@@ -15,7 +15,7 @@ from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done, validate_task
 ARM_PERTURBATION = 0.1
 KETTLE_PERTURBATION = 0.02
 #: default weight of the previous action in the expert's action smoothing (see :class:`KitchenExpert`)
-ACTION_SMOOTHING = 0.7
+ACTION_SMOOTHING = 0.775
 
 
 def _kitchen_env(env: Any) -> KitchenTaskEnv:

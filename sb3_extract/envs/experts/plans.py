@@ -46,7 +46,7 @@ KETTLE_APPROACH_SPEED = 0.25
 PULL_SPEED = 0.45
 CARRY_SPEED = 0.55
 RETREAT_SPEED = 0.6
-#: action smoothing while the kettle is carried (see ``Waypoint.smoothing``)
+#: action smoothing of the kettle plan (see ``Waypoint.smoothing``)
 KETTLE_SMOOTHING = 0.5
 
 PoseFn = Callable[[Any], tuple[np.ndarray, np.ndarray]]
@@ -437,11 +437,10 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
         _retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * s, lift=0.03),
     ]
     # carrying with the wrist rolled drifts towards joint 2's limit: hold the posture more firmly
+    # and smooth less: a lagging hand misses the precise line-up and lets the carried kettle swing
     for wp in plan:
         wp.posture = KETTLE_POSTURE_GAIN
-        if wp.name in ("lift", "carry", "place"):
-            # the kettle swings on its handle: a lagging (smoothed) hand lets the swing grow
-            wp.smoothing = KETTLE_SMOOTHING
+        wp.smoothing = KETTLE_SMOOTHING
     return plan
 
 
