@@ -15,7 +15,7 @@ from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done, validate_task
 ARM_PERTURBATION = 0.1
 KETTLE_PERTURBATION = 0.02
 #: default weight of the previous action in the expert's action smoothing (see :class:`KitchenExpert`)
-ACTION_SMOOTHING = 0.775
+ACTION_SMOOTHING = 0.8
 
 
 def _kitchen_env(env: Any) -> KitchenTaskEnv:
@@ -133,7 +133,7 @@ class KitchenExpert:
         if wp.joint_target is not None:
             return float(np.max(np.abs(self.env.data.qpos[:7] - self._joint_target(wp)))) < wp.tol
         err_p, err_r = self.controller.pose_error(pos, rot)
-        if err_p < wp.tol and err_r < 10 * wp.tol:
+        if err_p < wp.tol and err_r < (10 * wp.tol if wp.rot_tol is None else wp.rot_tol):
             return True
         # settled short of the target (see Waypoint.settle)
         previous, self._last_error = self._last_error, err_p
@@ -191,7 +191,9 @@ class KitchenExpert:
             break
         self._phase_steps += 1
         if wp.joint_target is not None:
-            action = self.controller.joint_action(self.env.state_observation, self._joint_target(wp), wp.gripper)
+            action = self.controller.joint_action(
+                self.env.state_observation, self._joint_target(wp), wp.gripper, max_step=wp.joint_step
+            )
             return self._noisy(action, wp.noise_scale)
         speed = wp.speed
         if wp.ramp > 0:

@@ -27,8 +27,10 @@ KNOB_LEAD = 0.6
 KNOB_PITCH = {"knob2_site": 0.0, "knob4_site": 0.0}
 #: knob angles (rad) well inside the completion threshold (goals -0.88 / -0.92, done within 0.3) and the knob speed
 #: (rad/s) below which a done knob counts as no longer turning
-KNOB_DONE = {"knob2_site": -0.7, "knob4_site": -0.74}
+KNOB_DONE = {"knob2_site": -0.65, "knob4_site": -0.68}
 KNOB_STILL = 0.1
+#: largest joint-7 step (rad) of the knob turns: turned faster, the top knob's bar slips in the fingers
+KNOB_TURN_STEP = {"knob2_site": 0.15, "knob4_site": 0.1}
 KETTLE_POSTURE_GAIN = 0.2
 #: pre-grasp stand-off along the approach axis (m)
 STANDOFF = 0.12
@@ -37,6 +39,8 @@ APPROACH_TOL = 0.007
 #: the grasp approach also ends when the hand settles within this distance (m) of the grasp point: the fingers touch
 #: the handle (kettle: 8 mm, knobs: 2-6 cm short of the nominal point; the grasps hold)
 APPROACH_SETTLE = 0.06
+#: orientation tolerance (rad) of the stand-off point before the top knob (bottom knob: the default)
+PRE_ROT_TOL = {"knob4_site": 0.05}
 #: a settled phase's pose error shrinks by less than this (m) per step
 SETTLE_RATE = 0.0005
 #: end-effector speeds (m/s): free moves between objects run at the action limit anyway; these are the contact phases
@@ -46,8 +50,9 @@ KETTLE_APPROACH_SPEED = 0.25
 PULL_SPEED = 0.45
 CARRY_SPEED = 0.55
 RETREAT_SPEED = 0.6
-#: action smoothing of the kettle plan (see ``Waypoint.smoothing``)
-KETTLE_SMOOTHING = 0.5
+#: action smoothing of the kettle and light-switch plans (see ``Waypoint.smoothing``): their paths pass within
+#: millimetres of the handle and the lever
+PRECISE_SMOOTHING = 0.5
 
 PoseFn = Callable[[Any], tuple[np.ndarray, np.ndarray]]
 
@@ -76,6 +81,8 @@ class Waypoint:
         error shrinking by less than :data:`SETTLE_RATE` per step: blocked by contact (fingers on a handle, a kettle on
         a grate), the hand gets no closer, and waiting for the timeout only adds still frames. 0: off
     :param smoothing: the expert's action smoothing in this phase (``None``: the expert's own)
+    :param joint_step: largest joint change per step (rad) of a ``joint_target`` phase
+    :param rot_tol: orientation tolerance (rad) to finish the phase (``None``: ``10 * tol``)
     """
 
     name: str
@@ -94,6 +101,8 @@ class Waypoint:
     noise_scale: float = 1.0
     settle: float = 0.0
     smoothing: float | None = None
+    joint_step: float = 0.15
+    rot_tol: float | None = None
 
 
 @dataclass
@@ -319,6 +328,9 @@ def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_si
     # the knob's base disc is 2 cm behind the site: hold the bar a little further out than other handles
     depth = KNOB_DEPTH
     plan = _approach(model, data, knob, rot0, p, gripper=1.0, depth=depth)
+    # top knob: the hand turned to the bar's angle before it moves in (a hand still turning runs its fingers into the
+    # knob and grasps the bar off-centre, which then slips)
+    plan[0].rot_tol = PRE_ROT_TOL.get(site)
     plan.append(Waypoint("grasp", plan[-1].pose, gripper=0.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5))
     # the goal is -0.88 (bottom) / -0.92 (top) and counts from about 0.3 less
     target = max(-0.8 * p.goal_scale, -0.95)
@@ -338,7 +350,18 @@ def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_si
         angle = float(d.qpos[qadr])
         return angle <= target + 0.03 or (angle <= KNOB_DONE[site] and abs(float(d.qvel[qadr])) < KNOB_STILL)
 
-    plan.append(Waypoint("turn", plan[-1].pose, gripper=0.0, speed=0.0, max_steps=30, joint_target=turn, until=turned))
+    plan.append(
+        Waypoint(
+            "turn",
+            plan[-1].pose,
+            gripper=0.0,
+            speed=0.0,
+            max_steps=30,
+            joint_target=turn,
+            until=turned,
+            joint_step=KNOB_TURN_STEP[site],
+        )
+    )
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
     plan.append(_retreat(data, ee_site, rot0, 0.12, RETREAT_SPEED * p.speed_scale))
     return plan
@@ -362,7 +385,7 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
     pre = start + np.array([0.0, -p.standoff, 0.0])
     end = lever + np.array([-0.12 * p.goal_scale, -0.03, 0.0]) + p.offset
     s = p.speed_scale
-    return [
+    plan = [
         # lined up in front of the lever (a hand turned more than 0.15 rad catches the lever's housing on the way in)
         Waypoint("pre", _fixed(pre, rot), gripper=0.0, speed=0.8 * s, tol=0.015, max_steps=45, angular_speed=2.5 * s),
         Waypoint(
@@ -385,6 +408,9 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
         ),
         _retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * s),
     ]
+    for wp in plan[:3]:
+        wp.smoothing = PRECISE_SMOOTHING
+    return plan
 
 
 def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.random.Generator | None = None) -> list[Waypoint]:
@@ -440,7 +466,7 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
     # and smooth less: a lagging hand misses the precise line-up and lets the carried kettle swing
     for wp in plan:
         wp.posture = KETTLE_POSTURE_GAIN
-        wp.smoothing = KETTLE_SMOOTHING
+        wp.smoothing = PRECISE_SMOOTHING
     return plan
 
 
