@@ -44,9 +44,10 @@ PRE_ROT_TOL = {"knob4_site": 0.05}
 #: a settled phase's pose error shrinks by less than this (m) per step
 SETTLE_RATE = 0.0005
 #: end-effector speeds (m/s): free moves between objects run at the action limit anyway; these are the contact phases
-#: (grasp approach, pulls and pushes, kettle carry), close to what the arm does without losing its grip
+#: (grasp approach, pulls and pushes, kettle carry), close to what the arm does without losing its grip; the kettle's
+#: precise slide onto its handle stays slow (faster, 6 % of grasps from the start posture failed with action noise)
 APPROACH_SPEED = 0.45
-KETTLE_APPROACH_SPEED = 0.25
+KETTLE_APPROACH_SPEED = 0.15
 PULL_SPEED = 0.45
 CARRY_SPEED = 0.55
 RETREAT_SPEED = 0.6
