@@ -6,10 +6,11 @@ target's earlier subtasks already done), so the target can be solved by recombin
 Variety comes from start perturbations (arm joints +-0.1 rad, kettle +-2 cm), randomised waypoints and speeds and
 Gaussian action noise.
 
-By default the data is clean: the expert does not retry a failed subtask, and an episode ends where the failed
-attempt began (``keep_failures=True`` keeps the failed attempts, the retries and what follows them, for robustness
-studies). :func:`generator_config` names everything that decides the data (with :data:`GENERATOR_VERSION`); cache
-keys are built from it.
+By default the data is clean: the expert does not retry a failed subtask, an episode ends where the failed
+attempt began, and an episode that does not complete its order is drawn again (new start, plans and noise; up to
+:data:`MAX_DRAWS` draws, ``generation.json`` records them). ``keep_failures=True`` keeps the failed attempts, the
+retries and what follows them instead, for robustness studies. :func:`generator_config` names everything that
+decides the data (with :data:`GENERATOR_VERSION`); cache keys are built from it.
 
 Per step the dataset holds ``observations`` (59-d), ``actions`` (9-d), ``rewards`` (+1 per subtask of the episode's
 order completed in order), ``terminations`` (all four done), ``truncations`` and ``infos`` with the same keys at
@@ -63,6 +64,8 @@ MAX_EPISODE_STEPS = 450
 DEFAULT_EPISODES = 600
 #: bump when the expert or the generator changes the data it makes (part of :func:`generator_config`)
 GENERATOR_VERSION = 2
+#: clean data: how many times an episode that does not complete its order is drawn again, in all
+MAX_DRAWS = 4
 
 #: four-subtask orders of the dataset (kitchen-mixed-like); see :func:`check_orders`. Orders ending slide > hinge after the
 #: kettle ran out of the 450 steps too often (52-70 % complete) and were left out; the hinge door comes last, after the
@@ -209,6 +212,7 @@ def generate_episode(
     action_noise: float = 0.03,
     variation: float = 1.0,
     keep_failures: bool = False,
+    draw: int = 0,
 ) -> dict[str, Any]:
     """
     Roll out the scripted expert for one episode.
@@ -221,13 +225,14 @@ def generate_episode(
     :param variation: plan randomisation scale
     :param keep_failures: let the expert retry failed subtasks (twice) and go on after a subtask it gave up on;
         otherwise the episode ends where a failed attempt began (if that leaves at least one step)
+    :param draw: which draw of the episode (clean data draws an incomplete episode again; 0: the first)
     :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
         ``truncations``, ``infos``) plus ``seed``, ``order`` and ``wasted`` (steps of attempts that ended without
         their subtask done)
     """
     from sb3_extract.envs.experts import KitchenExpert, perturb_start
 
-    seq = np.random.SeedSequence([int(seed), int(episode)])
+    seq = np.random.SeedSequence([int(seed), int(episode)] + ([int(draw)] if draw else []))
     env_seed = int(seq.generate_state(1)[0] % (2**31 - 1))
     rng = np.random.default_rng(seq)
     env = _episode_env(max_steps)
@@ -285,7 +290,18 @@ def generate_episode(
 
 
 def _episode_job(args: tuple) -> dict[str, Any]:
-    return generate_episode(*args)
+    # clean data: an episode that does not complete its order is drawn again (new start, plans and noise), up to
+    # MAX_DRAWS times; if no draw completes, the first one is kept
+    keep_failures = args[6]
+    first = episode = generate_episode(*args)
+    draws = 1
+    while not keep_failures and not episode["terminations"].any() and draws < MAX_DRAWS:
+        episode = generate_episode(*args, draw=draws)
+        draws += 1
+    if not episode["terminations"].any():
+        episode = first
+    episode["draws"] = draws
+    return episode
 
 
 # ---------------------------------------------------------------------------------------------------- dataset
@@ -416,6 +432,7 @@ def generate_kitchen_dataset(
     steps = int(sum(len(r["actions"]) for r in results))
     successes = int(sum(bool(r["infos"]["is_success"][-1]) for r in results))
     wasted = int(sum(r["wasted"] for r in results))
+    draws = [int(r["draws"]) for r in results]
     # write under a temporary Minari root beside the target, then move the finished folder into place
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp_root = final.parent / f".{final.name}.tmp-{os.getpid()}"
@@ -439,6 +456,9 @@ def generate_kitchen_dataset(
                     "steps": steps,
                     "successes": successes,
                     "wasted_steps": wasted,
+                    # how often the expert completed an order at its first draw: its reliability, before redraws
+                    "draws": draws,
+                    "first_draw_complete": None if keep_failures else float(np.mean([d == 1 for d in draws])),
                     "seed": seed,
                     "workers": workers,
                     **generator_config(orders, max_steps, action_noise, variation, keep_failures),
