@@ -263,6 +263,8 @@ def _episode_order(episode: dict[str, Any]) -> tuple[str, ...]:
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
     from sb3_extract.envs.kitchen_data import DATASET_ORDERS
 
+    if "order" in episode:
+        return episode["order"]
     labels = tuple(ALL_SUBTASKS[s] for s in dict.fromkeys(episode["subtask"].tolist()) if s >= 0)
     return next((tuple(o) for o in DATASET_ORDERS if tuple(o[: len(labels)]) == labels), labels)
 
@@ -320,10 +322,24 @@ def extraction_stats(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def cmd_dataset(args: argparse.Namespace) -> dict[str, Any]:
-    out = dataset_stats(load_episodes(args.path))
+    episodes = load_episodes(args.path)
     gen = Path(args.path) / "generation.json"
-    if gen.is_file():
-        out["generation"] = json.loads(gen.read_text())
+    generation = json.loads(gen.read_text()) if gen.is_file() else None
+    if generation is not None:
+        # episode i follows orders[i % len(orders)] (an episode cut at a failure does not show its last subtasks)
+        orders = generation["orders"]
+        for i, e in enumerate(episodes):
+            e["order"] = tuple(orders[i % len(orders)])
+    out = dataset_stats(episodes)
+    if generation is not None:
+        draws = generation.get("draws")
+        if draws:
+            by_order: dict[str, list[bool]] = defaultdict(list)
+            for i, d in enumerate(draws):
+                by_order[" > ".join(orders[i % len(orders)])].append(d == 1)
+            out["first_draw_completion_by_order"] = {k: float(np.mean(v)) for k, v in sorted(by_order.items())}
+            generation = {k: v for k, v in generation.items() if k != "draws"}
+        out["generation"] = generation
     return out
 
 
