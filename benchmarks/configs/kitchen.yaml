@@ -4,7 +4,7 @@
 # PretrainConfig fields; `cluster` is ClusterConfig; `bc` is BCConfig. extract and spirl share the same networks
 # (PretrainConfig defaults: LSTM 128, priors 4 x 128) and the same PriorSAC settings except the skill-specific ones.
 dataset:
-  episodes: 300        # scripted episodes (kitchen-mixed has 621); ignored with --dataset PATH
+  episodes: 600        # scripted episodes (kitchen-mixed has 621); ignored with --dataset PATH
   seed: 0
   workers: 2
   max_steps: 450
