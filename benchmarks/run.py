@@ -1,6 +1,9 @@
 #!/usr/bin/env python
 """Kitchen benchmark: EXTRACT vs SPiRL vs flat SAC vs BC+SAC on the same scripted dataset, measured in env steps.
 
+``extract_cl`` and ``spirl_cl`` are their closed-loop variants: the same settings with a decoder that sees the state
+at every step (``pretrain.decoder: closed_loop``), unless the config gives them sections of their own.
+
 Run a sweep (method x seed), evaluating every ``--eval-every`` environment steps::
 
     python benchmarks/run.py --methods extract,spirl,sac,bc_sac --seeds 0,1,2 --env-steps 300000 \\
@@ -49,8 +52,10 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # `python benchmarks/run.py` from a checkout without an install
     sys.path.insert(0, str(REPO))
 
-METHODS = ("extract", "spirl", "sac", "bc_sac")
-SKILL_METHODS = ("extract", "spirl")
+METHODS = ("extract", "spirl", "sac", "bc_sac", "extract_cl", "spirl_cl")
+SKILL_METHODS = ("extract", "spirl", "extract_cl", "spirl_cl")
+#: closed-loop variants: the base method's section with a closed-loop decoder (a section of their own overrides it)
+CLOSED_LOOP = {"extract_cl": "extract", "spirl_cl": "spirl"}
 TASK = "kitchen"
 CSV_COLUMNS = [
     "method", "seed", "env_steps", "return", "return_stochastic", "return_std", "return_stochastic_std",
@@ -65,6 +70,8 @@ SECTION_KEYS: dict[str, set[str]] = {
     "spirl": {"horizon", "pretrain", "algo"},
     "sac": {"algo"},
     "bc_sac": {"bc", "algo"},
+    "extract_cl": {"embedder", "cluster", "pretrain", "algo"},
+    "spirl_cl": {"horizon", "pretrain", "algo"},
 }
 REPORT_STEPS = (100_000, 300_000, 1_000_000)
 REPORT_RETURNS = (1.0, 2.0, 3.0)
@@ -88,6 +95,11 @@ def load_config(path: str | os.PathLike) -> dict[str, Any]:
         bad = sorted(set(config[section]) - keys)
         if bad:
             raise ValueError(f"{path}: unknown keys {bad} in section {section!r}; known: {sorted(keys)}")
+    for variant, base in CLOSED_LOOP.items():
+        if not config[variant]:
+            section = json.loads(json.dumps(config[base]))  # a deep copy
+            section["pretrain"] = {**section.get("pretrain", {}), "decoder": "closed_loop"}
+            config[variant] = section
     config["dataset"] = {"episodes": 300, "seed": 0, "workers": 2, "max_steps": 450, **config["dataset"]}
     config["env"] = {"max_episode_steps": 280, "gamma": 0.99, **config["env"]}
     return config
@@ -152,20 +164,21 @@ def _finish_library(run_dir: Path, library: Any) -> Path:
     return final
 
 
-def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any]) -> Path:
-    """EXTRACT: embed, cluster, segment (cached extraction), then pretrain the K-skill library (cached)."""
+def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
+    """EXTRACT (or ``extract_cl``): embed, cluster, segment (cached extraction), then pretrain the K-skill library
+    (cached)."""
     from sb3_extract.offline.cluster import ClusterConfig, extract_skills
     from sb3_extract.offline.datasets import load_minari
     from sb3_extract.offline.embed import embed_dataset, make_embedder
     from sb3_extract.offline.extraction_io import load_extraction, save_extraction
     from sb3_extract.offline.pretrain import pretrain_library
 
-    section = config["extract"]
+    section = config[method]
     embedder_name = section.get("embedder", "state")
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
     pretrain = _pretrain_config(section)
     key = short_hash([str(dataset_path.resolve()), embedder_name, cluster.to_dict()])
-    run_dir = cache / f"library_extract_{short_hash([key, pretrain.to_dict()])}"
+    run_dir = cache / f"library_{method}_{short_hash([key, pretrain.to_dict()])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     dataset = load_minari(dataset_path)
@@ -177,19 +190,19 @@ def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any
         embeddings = embed_dataset(dataset, make_embedder(embedder_name), cache_dir=cache / "embeddings", progress=False)
         extraction = extract_skills(embeddings, cluster)
         save_extraction(extraction, folder, {"dataset": str(dataset_path), "embedder": {"name": embedder_name}})
-    print(f"pretraining the EXTRACT library in {run_dir}", flush=True)
+    print(f"pretraining the {method} library in {run_dir}", flush=True)
     resume = run_dir.exists() and any((run_dir / "checkpoints").glob("*.pt"))
     library = pretrain_library(dataset, extraction, pretrain, out_dir=run_dir, resume=resume,
                                embedder={"name": embedder_name}, action_low=-np.ones(9), action_high=np.ones(9))
     return _finish_library(run_dir, library)
 
 
-def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any]) -> Path:
-    """SPiRL: fixed-length one-skill segments, same pretraining loop and networks (cached)."""
+def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "spirl") -> Path:
+    """SPiRL (or ``spirl_cl``): fixed-length one-skill segments, same pretraining loop and networks (cached)."""
     from sb3_extract.baselines.spirl import SPIRL_HORIZON, pretrain_spirl_library
     from sb3_extract.offline.datasets import load_minari
 
-    section = config["spirl"]
+    section = config[method]
     horizon = int(section.get("horizon", SPIRL_HORIZON))
     pretrain = _pretrain_config({"pretrain": {"z_dim": 10, "max_len": horizon, "use_progress": False,
                                               **section.get("pretrain", {})}})
@@ -197,10 +210,10 @@ def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any])
         raise ValueError(f"spirl.pretrain.max_len ({pretrain.max_len}) must equal spirl.horizon ({horizon})")
     # one skill: the skill prior's loss is identically 0, so its settings are not part of the library's identity
     key = {k: v for k, v in pretrain.to_dict().items() if k != "skill_prior_smoothing"}
-    run_dir = cache / f"library_spirl_{short_hash([str(dataset_path.resolve()), horizon, key])}"
+    run_dir = cache / f"library_{method}_{short_hash([str(dataset_path.resolve()), horizon, key])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
-    print(f"pretraining the SPiRL library (H={horizon}) in {run_dir}", flush=True)
+    print(f"pretraining the {method} library (H={horizon}) in {run_dir}", flush=True)
     dataset = load_minari(dataset_path)
     resume = run_dir.exists() and any((run_dir / "checkpoints").glob("*.pt"))
     library = pretrain_spirl_library(dataset, run_dir, pretrain, resume=resume,
@@ -560,10 +573,12 @@ def sweep(args: argparse.Namespace) -> int:
     # shared artifacts first, once, in this process
     dataset_path = prepare_dataset(cache, config, args.dataset)
     libraries: dict[str, str] = {}
-    if "extract" in methods:
-        libraries["extract"] = str(build_extract_library(cache, dataset_path, config))
-    if "spirl" in methods:
-        libraries["spirl"] = str(build_spirl_library(cache, dataset_path, config))
+    for method in methods:
+        base = CLOSED_LOOP.get(method, method)
+        if base == "extract":
+            libraries[method] = str(build_extract_library(cache, dataset_path, config, method))
+        elif base == "spirl":
+            libraries[method] = str(build_spirl_library(cache, dataset_path, config, method))
 
     # seed-major order: with two jobs, every method's seed 0 comes before any seed 1
     tasks = [{"method": m, "seed": s, "budget": budgets[m], "eval_every": args.eval_every,

@@ -28,7 +28,7 @@ from safetensors.torch import load_file, save_file
 from stable_baselines3.common.utils import get_device
 
 from sb3_extract.atomic import atomic_folder
-from sb3_extract.skill_model import SkillModel, SkillModelConfig
+from sb3_extract.skill_model import DecoderState, SkillModel, SkillModelConfig
 
 FORMAT_NAME = "sb3-extract-skill-library"
 FORMAT_VERSION = 1
@@ -141,7 +141,7 @@ class SkillLibrary:
     # ------------------------------------------------------------------ skill execution
     @th.no_grad()
     def decode(self, skill: np.ndarray | int, z: np.ndarray, cond: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Decode skills open loop in one batched call.
+        """Decode skills open loop in one batched call (open-loop decoders; closed-loop ones raise ``ValueError``).
 
         :param skill: (B,) or scalar skill ids
         :param z: (B, z_dim) or (z_dim,) arguments
@@ -154,6 +154,39 @@ class SkillLibrary:
         actions, progress = self.model.decode(z_t, skill_t, cond_t)
         steps = self.max_skill_len
         return actions[:, :steps].cpu().numpy(), progress[:, :steps].cpu().numpy()
+
+    @property
+    def closed_loop(self) -> bool:
+        """Whether the decoder sees the state at every step (then skills run with :meth:`begin` / :meth:`advance`)."""
+        return self.config.decoder == "closed_loop"
+
+    def begin(self, skill: np.ndarray | int, z: np.ndarray, cond: np.ndarray | None = None) -> DecoderState:
+        """Start executing skills one step at a time (any decoder; needed for closed-loop ones).
+
+        :param skill: (B,) or scalar skill ids
+        :param z: (B, z_dim) or (z_dim,) arguments
+        :param cond: optional (B, cond_dim) conditioning vectors
+        :return: the decoder state to pass to :meth:`advance`
+        """
+        skill_t = th.as_tensor(np.atleast_1d(skill), dtype=th.long, device=self.device)
+        z_t = th.as_tensor(np.atleast_2d(z), dtype=th.float32, device=self.device)
+        cond_t = None if cond is None else th.as_tensor(np.atleast_2d(cond), dtype=th.float32, device=self.device)
+        return self.model.decoder.begin(z_t, skill_t, cond_t)
+
+    def advance(self, state: DecoderState, obs: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """The next action (B, action_dim) and predicted progress (B,) of skills started with :meth:`begin`.
+
+        :param obs: closed loop: the current observations, (B, ...) arrays or a dict of those (as the env gives them
+            with a leading batch axis)
+        """
+        obs_t: Any = None
+        if obs is not None:
+            if isinstance(obs, dict):
+                obs_t = {key: th.as_tensor(np.asarray(value), device=self.device) for key, value in obs.items()}
+            else:
+                obs_t = th.as_tensor(np.asarray(obs), device=self.device)
+        action, progress = self.model.decoder.advance(state, obs_t)
+        return action.cpu().numpy(), progress.cpu().numpy()
 
     def skill_length(self, progress: np.ndarray, threshold: float | None = None, max_len: int | None = None) -> int:
         """Number of steps to execute for one decoded skill: up to the first step whose progress >= threshold.

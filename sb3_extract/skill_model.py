@@ -8,6 +8,8 @@ For a segment of skill ``d`` with actions ``a_1..a_T`` starting in state ``s_1``
   :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper` runs it: each step's input is the decoder's own previous
   action (``decoder_training="free_running"``, as the authors' code); ``"teacher_forcing"`` feeds the recorded
   previous action instead (our 0.1 default, which suffers from exposure bias when the skill is executed);
+* ``decoder="closed_loop"`` adds the observation of each step to the decoder's input, ``p(a_t, l_t | z, d, s_t)``
+  (SPiRL's closed-loop variant): trained on the recorded states, executed one step per env step on the live ones;
 * one argument space for pretraining and RL: the encoder's Gaussian lives over ``u`` and the decoder receives
   ``z = b \\tanh(u / b)`` (``arg_bound = b``, the library's ``z_max``), the same squashing the RL policy applies
   to its own Gaussian over ``u``, so the policy initialised from the argument prior is the prior in the decoder's
@@ -43,6 +45,7 @@ from sb3_extract.nets import ObsEncoder, ObsSpec, TensorObs, mlp
 LOG_STD_MIN = -5.0
 LOG_STD_MAX = 2.0
 DECODER_TRAINING_MODES = ("free_running", "teacher_forcing")
+DECODER_KINDS = ("open_loop", "closed_loop")
 #: values of fields added after format 0.1, for library configs written before them (those were trained this way)
 LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {"decoder_training": "teacher_forcing", "arg_bound": None}
 
@@ -84,6 +87,10 @@ class SkillModelConfig:
     """How an autoregressive decoder is trained: ``"free_running"`` (its own previous outputs are its inputs, exactly
     as it is executed; the authors' code) or ``"teacher_forcing"`` (the recorded previous actions; prone to exposure
     bias when run open loop). Irrelevant when ``autoregressive=False``."""
+    decoder: str = "open_loop"
+    """``"open_loop"``: the decoder sees ``(z, d)`` only and a skill's actions are planned when it starts (the paper's);
+    ``"closed_loop"``: it also sees the observation at every step, ``p(a_t, l_t | z, d, s_t)`` (SPiRL's closed-loop
+    variant), and runs one step per env step."""
     arg_bound: float | None = 2.0
     """Squash the encoder's sample ``u`` to ``z = b tanh(u / b)`` before decoding (``b`` = this value, which must equal
     the library's ``z_max``): the RL policy squashes its Gaussian the same way, so pretraining and RL share one
@@ -105,6 +112,8 @@ class SkillModelConfig:
             raise ValueError(
                 f"SkillModelConfig.decoder_training must be one of {DECODER_TRAINING_MODES}, got {self.decoder_training!r}"
             )
+        if self.decoder not in DECODER_KINDS:
+            raise ValueError(f"SkillModelConfig.decoder must be one of {DECODER_KINDS}, got {self.decoder!r}")
         if self.arg_bound is not None and not self.arg_bound > 0:
             raise ValueError(f"SkillModelConfig.arg_bound must be > 0 or None, got {self.arg_bound}")
 
@@ -202,13 +211,38 @@ class ArgumentEncoder(nn.Module):
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
 
+@dataclass
+class DecoderState:
+    """Skills being executed one step at a time (:meth:`SkillDecoder.begin` / :meth:`SkillDecoder.advance`)."""
+
+    first_gates: th.Tensor
+    """(B, 4H) gates of step 0 from the inputs fixed over the skill (z, d, cond)."""
+    later_gates: th.Tensor
+    """(B, 4H) the same plus the fed-back action's bias (autoregressive decoders), for steps t > 0."""
+    recurrent: th.Tensor
+    """(4H, H) recurrent weights, with the fed-back action folded in (autoregressive decoders)."""
+    hidden: th.Tensor
+    cell: th.Tensor
+    step: int = 0
+
+
 class SkillDecoder(nn.Module):
-    """``p(a_t, l_t | z, d, a_{<t})``: an LSTM emitting actions and the predicted progress of the skill."""
+    """``p(a_t, l_t | z, d, a_{<t})`` (open loop) or ``p(a_t, l_t | z, d, s_t, a_{<t})`` (``decoder="closed_loop"``):
+    an LSTM emitting actions and the predicted progress of the skill.
+
+    Its input at step ``t`` is ``[z, onehot(d), cond, f(s_t), a_{t-1}]``: ``f`` is an observation encoder of the
+    library's observation spec (closed loop only; the priors' kind of encoder, its own weights) and ``a_{t-1}`` the
+    decoder's previous action (autoregressive only; zero at ``t = 0``).
+    """
 
     def __init__(self, config: SkillModelConfig) -> None:
         super().__init__()
         self.config = config
-        in_dim = config.z_dim + config.n_skills + config.cond_dim + (config.action_dim if config.autoregressive else 0)
+        self.closed_loop = config.decoder == "closed_loop"
+        self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim) if self.closed_loop else None
+        self.n_static = config.z_dim + config.n_skills + config.cond_dim
+        self.n_obs = int(self.obs_encoder.out_dim) if self.obs_encoder is not None else 0
+        in_dim = self.n_static + self.n_obs + (config.action_dim if config.autoregressive else 0)
         self.lstm = nn.LSTM(in_dim, config.hidden_dim, batch_first=True)
         self.action_head = nn.Linear(config.hidden_dim, config.action_dim)
         self.progress_head = nn.Linear(config.hidden_dim, 1)
@@ -220,6 +254,14 @@ class SkillDecoder(nn.Module):
             parts.append(cond)
         return th.cat(parts, dim=-1)
 
+    def step_features(self, step_obs: TensorObs) -> th.Tensor:
+        """``f(s_t)`` for observations with two leading dims (B, T, ...) (or a dict of those): (B, T, F)."""
+        assert self.obs_encoder is not None
+        first = step_obs if isinstance(step_obs, th.Tensor) else next(iter(step_obs.values()))
+        batch, steps = first.shape[:2]
+        flat = {k: v.flatten(0, 1) for k, v in step_obs.items()} if isinstance(step_obs, dict) else step_obs.flatten(0, 1)
+        return self.obs_encoder(flat).view(batch, steps, -1)
+
     def forward(
         self,
         z: th.Tensor,
@@ -227,51 +269,93 @@ class SkillDecoder(nn.Module):
         steps: int,
         cond: th.Tensor | None = None,
         teacher_actions: th.Tensor | None = None,
+        step_obs: TensorObs | None = None,
     ) -> tuple[th.Tensor, th.Tensor]:
         """Decode ``steps`` actions of each skill, differentiably.
 
         Free-running (``teacher_actions=None``): each step of an autoregressive decoder gets its own previous output,
-        exactly as :meth:`rollout` executes it. With ``teacher_actions`` (B, steps, A) it gets the recorded previous
-        action instead (teacher forcing), in one LSTM call.
+        exactly as :meth:`rollout` and :meth:`advance` execute it. With ``teacher_actions`` (B, steps, A) it gets the
+        recorded previous action instead (teacher forcing), in one LSTM call.
 
+        :param step_obs: closed loop only: the observation at every step, (B, steps, ...) or a dict of those
         :return: predicted actions (B, steps, A) and progress (B, steps)
         """
-        static = self._static_inputs(z, skill, cond)[:, None]
-        if not self.config.autoregressive:
-            out, _ = self.lstm(static.expand(-1, steps, -1))
+        static = self._static_inputs(z, skill, cond)
+        features = None
+        if self.closed_loop:
+            if step_obs is None:
+                raise ValueError("A closed-loop decoder needs the observation of every step: pass step_obs")
+            features = self.step_features(step_obs)
+            if features.shape[1] != steps:
+                raise ValueError(f"step_obs must have {steps} steps, got {features.shape[1]}")
+        if teacher_actions is not None and teacher_actions.shape[1] != steps:
+            raise ValueError(f"teacher_actions must have {steps} steps, got shape {tuple(teacher_actions.shape)}")
+        if not self.config.autoregressive or teacher_actions is not None:
+            # nothing is fed back (or the recorded actions are): one LSTM call over the whole sequence
+            parts = [static[:, None].expand(-1, steps, -1)]
+            if features is not None:
+                parts.append(features)
+            if self.config.autoregressive and teacher_actions is not None:
+                parts.append(th.cat([th.zeros_like(teacher_actions[:, :1]), teacher_actions[:, :-1]], dim=1))
+            out, _ = self.lstm(th.cat(parts, dim=-1))
             return self.action_head(out), self.progress_head(out).squeeze(-1)
-        if teacher_actions is not None:
-            if teacher_actions.shape[1] != steps:
-                raise ValueError(f"teacher_actions must have {steps} steps, got shape {tuple(teacher_actions.shape)}")
-            previous = th.cat([th.zeros_like(teacher_actions[:, :1]), teacher_actions[:, :-1]], dim=1)
-            out, _ = self.lstm(th.cat([static.expand(-1, steps, -1), previous], dim=-1))
-            return self.action_head(out), self.progress_head(out).squeeze(-1)
-        return self._free_run(static[:, 0], steps)
-
-    def _free_run(self, static: th.Tensor, steps: int) -> tuple[th.Tensor, th.Tensor]:
-        # The LSTM cell written out with its own weights. The input that does not change over the skill (z, d,
-        # cond) is projected once, and the fed-back action a_{t-1} = W_a h_{t-1} + b_a is folded into the recurrent
-        # weights: W_prev a_{t-1} + W_hh h_{t-1} = (W_hh + W_prev W_a) h_{t-1} + W_prev b_a. Each step is then one
-        # matrix product, and all actions come from the stacked hidden states at the end (~2x faster to train).
-        # Training and execution both run this code, so what is trained is exactly what is executed.
-        weight_ih, weight_hh, bias_ih, bias_hh = self.lstm.all_weights[0]
-        n_static = static.shape[-1]
-        w_static, w_prev = weight_ih[:, :n_static], weight_ih[:, n_static:]
-        static_gates = F.linear(static, w_static, bias_ih + bias_hh)
-        recurrent = weight_hh + w_prev @ self.action_head.weight
-        later_gates = static_gates + w_prev @ self.action_head.bias
-        hidden = static.new_zeros(static.shape[0], self.config.hidden_dim)
-        cell = th.zeros_like(hidden)
-        hiddens = []
-        for step in range(steps):
-            # the first step's previous action and hidden state are zero
-            gates = static_gates if step == 0 else later_gates + F.linear(hidden, recurrent)
-            in_gate, forget_gate, cell_gate, out_gate = gates.chunk(4, dim=-1)
-            cell = th.sigmoid(forget_gate) * cell + th.sigmoid(in_gate) * th.tanh(cell_gate)
-            hidden = th.sigmoid(out_gate) * th.tanh(cell)
-            hiddens.append(hidden)
+        state = self._begin(static)
+        obs_gates = None if features is None else F.linear(features, self._obs_weights())
+        hiddens = [self._advance(state, None if obs_gates is None else obs_gates[:, t]) for t in range(steps)]
         stacked = th.stack(hiddens, dim=1)
         return self.action_head(stacked), self.progress_head(stacked).squeeze(-1)
+
+    # The LSTM cell written out with its own weights. The input that does not change over the skill (z, d, cond) is
+    # projected once, and the fed-back action a_{t-1} = W_a h_{t-1} + b_a is folded into the recurrent weights:
+    # W_prev a_{t-1} + W_hh h_{t-1} = (W_hh + W_prev W_a) h_{t-1} + W_prev b_a. Each step is then one matrix product
+    # (plus the observation's for closed loop), and all actions come from the stacked hidden states at the end (~2x
+    # faster to train). Training, open-loop rollouts and step-by-step execution all run this code.
+    def _obs_weights(self) -> th.Tensor:
+        weight_ih = self.lstm.all_weights[0][0]
+        return weight_ih[:, self.n_static : self.n_static + self.n_obs]
+
+    def _begin(self, static: th.Tensor) -> DecoderState:
+        weight_ih, weight_hh, bias_ih, bias_hh = self.lstm.all_weights[0]
+        first_gates = F.linear(static, weight_ih[:, : self.n_static], bias_ih + bias_hh)
+        later_gates, recurrent = first_gates, weight_hh
+        if self.config.autoregressive:
+            w_prev = weight_ih[:, self.n_static + self.n_obs :]
+            recurrent = weight_hh + w_prev @ self.action_head.weight
+            later_gates = first_gates + w_prev @ self.action_head.bias
+        hidden = static.new_zeros(static.shape[0], self.config.hidden_dim)
+        return DecoderState(first_gates, later_gates, recurrent, hidden, th.zeros_like(hidden))
+
+    def _advance(self, state: DecoderState, obs_gates: th.Tensor | None) -> th.Tensor:
+        """One cell step in place; returns the new hidden state (B, H)."""
+        # the first step's previous action and hidden state are zero
+        gates = state.first_gates if state.step == 0 else state.later_gates + F.linear(state.hidden, state.recurrent)
+        if obs_gates is not None:
+            gates = gates + obs_gates
+        in_gate, forget_gate, cell_gate, out_gate = gates.chunk(4, dim=-1)
+        state.cell = th.sigmoid(forget_gate) * state.cell + th.sigmoid(in_gate) * th.tanh(cell_gate)
+        state.hidden = th.sigmoid(out_gate) * th.tanh(state.cell)
+        state.step += 1
+        return state.hidden
+
+    @th.no_grad()
+    def begin(self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None) -> DecoderState:
+        """Start executing skills ``(d, z)`` one step at a time (closed loop: each step sees the current state)."""
+        return self._begin(self._static_inputs(z, skill, cond))
+
+    @th.no_grad()
+    def advance(self, state: DecoderState, obs: TensorObs | None = None) -> tuple[th.Tensor, th.Tensor]:
+        """The next action (B, A) and predicted progress (B,) of skills begun with :meth:`begin`.
+
+        :param obs: closed loop only: the current observation (B, ...) or a dict of those
+        """
+        obs_gates = None
+        if self.closed_loop:
+            if obs is None:
+                raise ValueError("A closed-loop decoder needs the current observation at every step")
+            assert self.obs_encoder is not None
+            obs_gates = F.linear(self.obs_encoder(obs), self._obs_weights())
+        hidden = self._advance(state, obs_gates)
+        return self.action_head(hidden), self.progress_head(hidden).squeeze(-1)
 
     @th.no_grad()
     def rollout(
@@ -281,6 +365,8 @@ class SkillDecoder(nn.Module):
 
         :return: actions (B, steps, A) and progress (B, steps)
         """
+        if self.closed_loop:
+            raise ValueError("A closed-loop decoder cannot plan a skill ahead: execute it with begin() / advance()")
         return self(z, skill, steps or self.config.max_len, cond)
 
 
@@ -321,7 +407,7 @@ class SkillModel(nn.Module):
         actions, mask, skill = batch["actions"], batch["mask"], batch["skill"]
         cond = batch.get("cond")
         z = self.encode(actions, mask, skill, cond)
-        predicted, _ = self.decoder(z, skill, actions.shape[1], cond)
+        predicted, _ = self.decoder(z, skill, actions.shape[1], cond, step_obs=batch.get("step_obs"))
         weights = mask.float()
         return (((predicted - actions) ** 2).sum(-1) * weights).sum() / weights.sum().clamp(min=1.0)
 
@@ -330,7 +416,8 @@ class SkillModel(nn.Module):
 
         :param batch: ``actions`` (B, T, A), ``mask`` (B, T) bool, ``progress`` (B, T) targets ``t / T_segment``,
             ``skill`` (B,) long, ``obs`` the first observation of each segment (B, ...) or dict of those,
-            optionally ``cond`` (B, cond_dim)
+            optionally ``cond`` (B, cond_dim); closed-loop decoders also need ``step_obs``, the observation of
+            every step (B, T, ...) or a dict of those
         """
         actions, mask, skill = batch["actions"], batch["mask"].float(), batch["skill"]
         if actions.dim() != 3 or actions.shape[-1] != self.config.action_dim:
@@ -345,7 +432,8 @@ class SkillModel(nn.Module):
         mean, log_std = self.encoder(actions, batch["mask"], skill, cond)
         u = mean + log_std.exp() * th.randn_like(mean)  # reparameterised sample
         teacher = actions if self.config.decoder_training == "teacher_forcing" else None
-        pred_actions, pred_progress = self.decoder(self.config.squash(u), skill, actions.shape[1], cond, teacher)
+        z = self.config.squash(u)
+        pred_actions, pred_progress = self.decoder(z, skill, actions.shape[1], cond, teacher, batch.get("step_obs"))
 
         recon = (((pred_actions - actions) ** 2).sum(-1) * mask).sum() / n_valid
         if self.config.use_progress:

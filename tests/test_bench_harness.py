@@ -58,6 +58,16 @@ def test_skill_plan_covers_every_step_in_windows():
     assert [w["length"] for w in stats] == [10, 10, 3, 4]
 
 
+def test_closed_loop_variants_derive_from_their_base_section(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY_CONFIG)
+    loaded = harness.load_config(config)
+    assert loaded["extract_cl"]["pretrain"] == {**loaded["extract"]["pretrain"], "decoder": "closed_loop"}
+    assert loaded["spirl_cl"]["algo"] == loaded["spirl"]["algo"] and "decoder" not in loaded["spirl"]["pretrain"]
+    config.write_text(TINY_CONFIG + "spirl_cl:\n  horizon: 5\n")
+    assert harness.load_config(config)["spirl_cl"] == {"horizon": 5}  # a section of its own replaces the default
+
+
 def _run(*args: str) -> str:
     env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
     proc = subprocess.run([sys.executable, str(RUN), *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
@@ -100,12 +110,18 @@ def test_sweep_report_and_resume(tmp_path):
     assert log.count("skipped") == 4
     assert csv_path.read_text() == before
 
-    # a longer budget resumes from the checkpoint (model + replay buffer), not from scratch
-    log = _run("--methods", "sac,spirl", "--env-steps", "120", "--jobs", "1", *common)
+    # a longer budget resumes from the checkpoint (model + replay buffer), not from scratch; a closed-loop variant
+    # gets its own library (same extraction)
+    log = _run("--methods", "sac,spirl,extract_cl", "--env-steps", "120", "--jobs", "1", *common)
     assert "[sac seed 0] resuming from 80 env steps" in log
     assert "[spirl seed 0] resuming from 80 env steps" in log
     rows = _rows(csv_path)
-    assert len(rows) == 14
+    assert len(rows) == 18
+    assert [int(r["env_steps"]) for r in rows if r["method"] == "extract_cl"] == [0, 40, 80, 120]
+    from sb3_extract.library import SkillLibrary
+
+    assert SkillLibrary.load(next(cache.glob("library_extract_cl_*/final_library"))).closed_loop
+    assert len(list(cache.glob("extraction_*"))) == 1
     sac = [r for r in rows if r["method"] == "sac"]
     assert [int(r["env_steps"]) for r in sac] == [0, 40, 80, 120]
     assert float(sac[-1]["train_wall_s"]) >= float(sac[-2]["train_wall_s"])  # cumulative over the two sessions
@@ -119,7 +135,7 @@ def test_sweep_report_and_resume(tmp_path):
 
     # skill_replay.py on the sweep's cached dataset, extraction and EXTRACT library
     replay = _load_script("skill_replay.py")
-    library = str(next(cache.glob("library_extract_*/final_library")))
+    library = str(next(p for p in cache.glob("library_extract_*/final_library") if "_cl_" not in str(p)))
     result = replay.evaluate(library, str(cache / "dataset_e3_s0"), str(next(cache.glob("extraction_*"))), 2, 0.01)
     assert result["episodes"] == 2 and [r["episode"] for r in result["results"]] == [0, 1]
     for r in result["results"]:

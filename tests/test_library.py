@@ -137,3 +137,34 @@ def test_saved_files_get_normal_permissions(library, tmp_path):
     path = library.save(tmp_path / "lib")
     assert stat.S_IMODE(path.stat().st_mode) == 0o777 & ~mask
     assert stat.S_IMODE((path / WEIGHTS_FILE).stat().st_mode) == 0o666 & ~mask
+
+
+def test_library_written_before_the_new_options_loads_as_it_was_trained(library, tmp_path):
+    # a 0.1 library.json has no decoder / decoder_training / arg_bound: it was open loop, teacher forced, unsquashed
+    path = library.save(tmp_path / "lib")
+    meta = json.loads((path / METADATA_FILE).read_text())
+    for key in ("decoder", "decoder_training", "arg_bound"):
+        del meta["model_config"][key]
+    (path / METADATA_FILE).write_text(json.dumps(meta))
+    old = SkillLibrary.load(path)
+    assert old.config.decoder == "open_loop" and old.config.decoder_training == "teacher_forcing"
+    assert old.config.arg_bound is None and not old.closed_loop
+    z = np.array([[0.3, -1.0]], dtype=np.float32)
+    np.testing.assert_allclose(old.decode(1, z)[0], library.decode(1, z)[0])
+
+
+def test_closed_loop_library_round_trip(tmp_path):
+    env = PointGoalEnv()
+    lib = make_tiny_library(env.observation_space, env.action_space, n_skills=3, z_dim=2, max_len=6, decoder="closed_loop")
+    loaded = SkillLibrary.load(lib.save(tmp_path / "lib"))
+    assert loaded.closed_loop and json.loads((tmp_path / "lib" / METADATA_FILE).read_text())["model_config"]["decoder"] == (
+        "closed_loop"
+    )
+    obs = np.random.default_rng(0).normal(size=(2, 4)).astype(np.float32)
+    states = [lib.begin([0, 2], np.zeros((2, 2))), loaded.begin([0, 2], np.zeros((2, 2)))]
+    for _ in range(3):
+        (a1, p1), (a2, p2) = (x.advance(s, obs) for x, s in zip((lib, loaded), states, strict=True))
+        np.testing.assert_array_equal(a1, a2)
+        np.testing.assert_array_equal(p1, p2)
+    with pytest.raises(ValueError, match="closed-loop"):
+        loaded.decode(0, np.zeros(2))

@@ -53,6 +53,35 @@ def test_windows_pad_mask_progress_by_hand():
     np.testing.assert_array_equal(first, windows.offsets)  # and depend only on (seed, epoch)
 
 
+def test_windows_give_every_step_observation_for_closed_loop():
+    dataset = make_dataset(n_traj=2, length=12)
+    segments = [Segment(0, 2, 12, 1), Segment(1, 5, 8, 0)]
+    spec = obs_spec_for(dataset, "vector")
+    windows = SkillWindows(dataset, segments, n_skills=2, max_len=4, obs_spec=spec, seed=3, step_obs=True)
+    batch = windows[[0, 1]]
+    offset = int(windows.offsets[0])
+    assert batch["step_obs"].shape == (2, 4, dataset.obs_dim)
+    np.testing.assert_allclose(batch["step_obs"][0], dataset[0].observations[2 + offset : 6 + offset])
+    np.testing.assert_allclose(batch["step_obs"][1, :3], dataset[1].observations[5:8])
+    np.testing.assert_allclose(batch["step_obs"][1, 3], dataset[1].observations[7])  # padding repeats the last state
+    np.testing.assert_allclose(batch["step_obs"][:, 0], batch["obs"])
+    images = SkillWindows(make_dataset(n_traj=1, length=10, images=True, image_size=16), [Segment(0, 1, 4, 1)],
+                          n_skills=2, max_len=4, obs_spec={"type": "image", "shape": [6, 16, 16]}, step_obs=True)[[0]]
+    assert images["step_obs"].shape == (1, 3, 6, 16, 16) and th.equal(images["step_obs"][:, 0], images["obs"])
+
+
+def test_closed_loop_library_pretrains_and_runs_in_wrapper(tmp_path):
+    dataset = make_dataset()
+    config = PretrainConfig(epochs=2, decoder="closed_loop", **TINY)
+    library = pretrain_library(dataset, extract(dataset), config, tmp_path / "run")
+    loaded = SkillLibrary.load(tmp_path / "run" / "library")
+    assert loaded.closed_loop and library.stats["pretrain"]["best_epoch"] in (1, 2)
+    env = SkillEnvWrapper(PointGoalEnv(), loaded)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step({"skill": 1, "arg": np.zeros(loaded.z_dim, dtype=np.float32)})
+    assert 1 <= info["skill_steps"] <= loaded.max_skill_len
+
+
 def test_frame_stack_repeats_first_frame_and_keeps_labels():
     dataset = make_dataset(n_traj=1, length=10, images=True, image_size=16)
     spec = obs_spec_for(dataset, "image", frame_stack=4)

@@ -179,6 +179,13 @@ def test_predict_prior_mode_is_the_untrained_policy():
     assert mode.shape == (4, 1 + env.library.z_dim) and np.all(np.abs(mode[:, 1:]) < env.library.z_max)
 
 
+def test_closed_loop_library_trains():
+    env = skill_env(decoder="closed_loop")
+    model = PriorSAC("SkillPolicy", env, seed=0, **FAST).learn(250)
+    assert model._n_updates > 0 and model.num_timesteps >= 250
+    assert env.library.closed_loop
+
+
 def test_kl_mean_is_the_sum_with_alphas_over_k_and_z():
     # alpha * mean-KL == (alpha / K) * sum-KL (skills) and (alpha / Z) * sum-KL (arguments): identical updates
     params = []

@@ -187,3 +187,44 @@ def test_skill_prior_smoothing_bounds_the_prior_logits(smoothing):
 def test_skill_prior_smoothing_validation():
     with pytest.raises(ValueError, match="skill_prior_smoothing"):
         SkillModelConfig(action_dim=2, obs_spec=SPEC, skill_prior_smoothing=1.0)
+
+
+@pytest.mark.parametrize("autoregressive", [True, False])
+def test_closed_loop_step_by_step_equals_the_training_pass(autoregressive):
+    model = make_model(decoder="closed_loop", autoregressive=autoregressive)
+    z, skill = th.randn(3, 2), th.tensor([0, 1, 2])
+    states = th.randn(3, 6, 4)  # recorded observations of each step
+    trained, trained_progress = model.decoder(z, skill, 6, step_obs=states)
+    state = model.decoder.begin(z, skill)
+    for t in range(6):
+        action, progress = model.decoder.advance(state, states[:, t])
+        assert (action - trained[:, t]).abs().max() < 1e-5
+        assert (progress - trained_progress[:, t]).abs().max() < 1e-5
+    # the states matter: other states, other actions
+    other, _ = model.decoder(z, skill, 6, step_obs=states + 1.0)
+    assert not th.allclose(other, trained)
+
+
+def test_closed_loop_decoder_needs_the_states():
+    model = make_model(decoder="closed_loop")
+    batch = make_batch()
+    with pytest.raises(ValueError, match="step_obs"):
+        model.loss(batch)
+    with pytest.raises(ValueError, match="closed-loop"):
+        model.decode(th.zeros(1, 2), th.tensor([0]))
+    losses = model.loss({**batch, "step_obs": th.randn(3, 6, 4)})
+    assert th.isfinite(losses["total"])
+    forced = make_model(decoder="closed_loop", decoder_training="teacher_forcing")
+    assert th.isfinite(forced.loss({**batch, "step_obs": th.randn(3, 6, 4)})["total"])
+    with pytest.raises(ValueError, match="decoder"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder="feedback")
+
+
+def test_open_loop_step_by_step_equals_the_rollout():
+    model = make_model()
+    z, skill = th.randn(2, 2), th.tensor([1, 2])
+    actions, progress = model.decode(z, skill)
+    state = model.decoder.begin(z, skill)
+    for t in range(6):
+        action, step_progress = model.decoder.advance(state)
+        assert th.allclose(action, actions[:, t], atol=1e-6) and th.allclose(step_progress, progress[:, t], atol=1e-6)

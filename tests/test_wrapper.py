@@ -45,13 +45,18 @@ def set_progress(library, bias: float):
         head.bias.fill_(bias)
 
 
-def make(env, max_len=6, **kwargs):
-    library = make_tiny_library(env.observation_space, env.action_space, n_skills=3, z_dim=2, max_len=max_len)
+def make(env, max_len=6, decoder="open_loop", **kwargs):
+    library = make_tiny_library(env.observation_space, env.action_space, n_skills=3, z_dim=2, max_len=max_len,
+                                decoder=decoder)
     return SkillEnvWrapper(env, library, **kwargs), library
 
 
-def test_action_space_and_max_length_stop():
-    wrapped, library = make(CountingEnv())
+DECODERS = pytest.mark.parametrize("decoder", ["open_loop", "closed_loop"])
+
+
+@DECODERS
+def test_action_space_and_max_length_stop(decoder):
+    wrapped, library = make(CountingEnv(), decoder=decoder)
     set_progress(library, 0.0)  # never reaches the threshold -> runs max_len steps
     assert wrapped.action_space == spaces.Dict(skill=spaces.Discrete(3), arg=spaces.Box(-2, 2, (2,), np.float32))
     wrapped.reset(seed=0)
@@ -61,8 +66,9 @@ def test_action_space_and_max_length_stop():
     assert not terminated and not truncated
 
 
-def test_progress_stop_after_first_step():
-    wrapped, library = make(CountingEnv())
+@DECODERS
+def test_progress_stop_after_first_step(decoder):
+    wrapped, library = make(CountingEnv(), decoder=decoder)
     set_progress(library, 1.0)  # first step already reaches the threshold
     wrapped.reset(seed=0)
     _, reward, _, _, info = wrapped.step(np.array([2, 0.5, -0.5], dtype=np.float32))
@@ -79,6 +85,40 @@ def test_discounted_return_and_open_loop_actions():
     assert info["discounted_return"] == pytest.approx(sum(0.5**t * (t + 1) for t in range(6)))
     decoded, _ = library.decode(0, z[None])
     np.testing.assert_allclose(np.stack(env.actions), np.clip(decoded[0], -1, 1), rtol=1e-6)
+
+
+class StateEnv(CountingEnv):
+    """CountingEnv whose observation changes every step and is recorded."""
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = super().reset(seed=seed)
+        self.observations = [self._obs()]
+        return self.observations[-1], info
+
+    def _obs(self):
+        return np.array([np.sin(self.t), np.cos(0.7 * self.t), 0.1 * self.t], dtype=np.float32)
+
+    def step(self, action):
+        _, reward, terminated, truncated, info = super().step(action)
+        self.observations.append(self._obs())
+        return self.observations[-1], reward, terminated, truncated, info
+
+
+def test_closed_loop_actions_are_the_training_pass_on_the_states_met():
+    # the wrapper's per-step closed-loop actions equal the decoder's training forward pass on the same states
+    env = StateEnv()
+    wrapped, library = make(env, decoder="closed_loop")
+    set_progress(library, 0.0)
+    wrapped.reset(seed=0)
+    z = np.array([0.8, -1.1], dtype=np.float32)
+    _, _, _, _, info = wrapped.step({"skill": 1, "arg": z})
+    assert info["skill_steps"] == 6
+    states = th.as_tensor(np.stack(env.observations[:6]))[None]  # the state before each action
+    with th.enable_grad():
+        trained, _ = library.model.decoder(th.as_tensor(z)[None], th.tensor([1]), 6, step_obs=states)
+    assert np.abs(np.stack(env.actions) - np.clip(trained[0].detach().numpy(), -1, 1)).max() < 1e-5
+    with pytest.raises(ValueError, match="closed-loop"):
+        wrapped.decode(1, z)
 
 
 def test_executed_actions_are_the_free_running_training_pass():
@@ -131,8 +171,9 @@ def test_default_stop_rule_is_progress_one(bias, steps):
 
 
 @pytest.mark.parametrize("terminate_at,truncate_at", [(3, 1000), (1000, 2)])
-def test_episode_end_inside_skill_stops_at_once(terminate_at, truncate_at):
-    wrapped, library = make(CountingEnv(terminate_at, truncate_at))
+@DECODERS
+def test_episode_end_inside_skill_stops_at_once(terminate_at, truncate_at, decoder):
+    wrapped, library = make(CountingEnv(terminate_at, truncate_at), decoder=decoder)
     set_progress(library, 0.0)
     wrapped.reset(seed=0)
     _, reward, terminated, truncated, info = wrapped.step({"skill": 0, "arg": np.zeros(2, np.float32)})
@@ -143,9 +184,10 @@ def test_episode_end_inside_skill_stops_at_once(terminate_at, truncate_at):
     assert info["t"] == steps and info["is_success"] == (terminate_at == steps)  # last low-level info forwarded
 
 
-def test_monitor_episode_statistics_are_in_env_steps():
+@DECODERS
+def test_monitor_episode_statistics_are_in_env_steps(decoder):
     env = Monitor(CountingEnv(terminate_at=10))
-    wrapped, library = make(env)
+    wrapped, library = make(env, decoder=decoder)
     set_progress(library, 0.0)
     wrapped.reset(seed=0)
     done, infos = False, {}
@@ -192,8 +234,9 @@ def _with_action_dim(dim):
     return env
 
 
-def test_check_env_passes():
-    wrapped, _ = make(PointGoalEnv())
+@DECODERS
+def test_check_env_passes(decoder):
+    wrapped, _ = make(PointGoalEnv(), decoder=decoder)
     gym_check_env(wrapped, skip_render_check=True)
     sb3_check_env(wrapped, warn=False)
 

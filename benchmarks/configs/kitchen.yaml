@@ -1,5 +1,6 @@
 # Settings of `python benchmarks/run.py` on the kitchen target task (microwave, kettle, bottom burner, light switch).
-# Unknown keys raise. Sections: dataset, env, extract, spirl, sac, bc_sac.
+# Unknown keys raise. Sections: dataset, env, extract, spirl, sac, bc_sac (and extract_cl, spirl_cl: by default the
+# extract / spirl sections with a closed-loop decoder, `pretrain: {decoder: closed_loop}`).
 # `algo` sections are keyword arguments of the algorithm's constructor (PriorSAC or SB3 SAC); `pretrain` sections are
 # PretrainConfig fields; `cluster` is ClusterConfig; `bc` is BCConfig. extract and spirl share the same networks
 # (PretrainConfig defaults: LSTM 128, priors 4 x 128) and the same PriorSAC settings except the skill-specific ones.

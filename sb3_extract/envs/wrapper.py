@@ -2,7 +2,9 @@
 
 The wrapped env's action is a skill id ``d`` and an argument ``z``. One ``step`` decodes the whole action sequence
 of the skill once (open loop, one batched decoder call, as in the paper) and executes it until the predicted
-progress reaches the library's threshold or the maximum skill length, or the episode ends. It returns the
+progress reaches the library's threshold or the maximum skill length, or the episode ends. A closed-loop library
+(``decoder="closed_loop"``) runs its decoder one step per env step instead, on the observation that step
+returned (the LSTM state is kept between steps), with the same stop rule. It returns the
 undiscounted sum of rewards; ``info`` carries
 
 * ``skill_steps``: the number ``tau`` of low-level steps executed,
@@ -14,6 +16,7 @@ undiscounted sum of rewards; ``info`` carries
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -132,32 +135,51 @@ class SkillEnvWrapper(gym.Wrapper):
         self._last_obs = obs
         return obs, info
 
+    def _cond(self) -> np.ndarray | None:
+        if not self.library.config.cond_dim:
+            return None
+        return np.asarray(self._last_obs[self.cond_key], dtype=np.float32)[None]
+
     def decode(self, skill: int, z: np.ndarray) -> np.ndarray:
-        """The low-level actions this skill will execute from the current state (clipped to the action space)."""
-        cond = None
-        if self.library.config.cond_dim:
-            cond = np.asarray(self._last_obs[self.cond_key], dtype=np.float32)[None]
-        actions, progress = self.library.decode(skill, z[None], cond)
+        """The low-level actions this skill will execute from the current state (clipped to the action space).
+
+        Open-loop libraries only: a closed-loop skill's actions depend on the states it will meet.
+        """
+        if self.library.closed_loop:
+            raise ValueError("A closed-loop library's skills cannot be decoded ahead: they react to every state")
+        actions, progress = self.library.decode(skill, z[None], self._cond())
         length = self.library.skill_length(progress[0], self.progress_threshold, self.max_skill_len)
         return np.clip(actions[0, :length], self._low_action_space.low, self._low_action_space.high)
+
+    def _closed_loop_actions(self, skill: int, z: np.ndarray) -> Iterator[np.ndarray]:
+        """One action per env step from the current observation (``self._last_obs``, updated by ``step``)."""
+        state = self.library.begin(skill, z[None], self._cond())
+        low, high = self._low_action_space.low, self._low_action_space.high
+        for _ in range(self.max_skill_len):
+            obs = self._last_obs
+            batched = {k: np.asarray(v)[None] for k, v in obs.items()} if isinstance(obs, dict) else np.asarray(obs)[None]
+            action, progress = self.library.advance(state, batched)
+            yield np.clip(action[0], low, high)
+            if self.library.config.use_progress and progress[0] >= self.progress_threshold:
+                return
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._last_obs is None:
             raise RuntimeError("Call reset() before step()")
         skill, z = self.parse_action(action)
-        low_actions = self.decode(skill, z).astype(self._low_action_space.dtype)
+        low_actions = self._closed_loop_actions(skill, z) if self.library.closed_loop else iter(self.decode(skill, z))
         total, discounted, steps = 0.0, 0.0, 0
         terminated = truncated = False
         info: dict[str, Any] = {}
-        obs = self._last_obs
+        dtype = self._low_action_space.dtype
         for low_action in low_actions:
-            obs, reward, terminated, truncated, info = self.env.step(low_action)
+            self._last_obs, reward, terminated, truncated, info = self.env.step(low_action.astype(dtype))
             total += float(reward)
             discounted += self.gamma**steps * float(reward)
             steps += 1
             if terminated or truncated:
                 break
-        self._last_obs = obs
+        obs = self._last_obs
         info = dict(info)
         info.update(skill_steps=steps, discounted_return=discounted, skill=skill)
         return obs, total, terminated, truncated, info

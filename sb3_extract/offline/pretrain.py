@@ -183,6 +183,9 @@ class PretrainConfig(TrainConfig):
     """``"free_running"``: the autoregressive decoder is trained on its own previous outputs, exactly as skills are
     executed (the authors' code); ``"teacher_forcing"``: on the recorded previous actions (0.1's default, which drifts
     when run open loop: exposure bias)."""
+    decoder: str = "open_loop"
+    """``"open_loop"``: skills decoded from ``(z, d)`` alone and planned when they start (the paper's);
+    ``"closed_loop"``: the decoder also sees the observation at every step (SPiRL's closed-loop variant)."""
     squash_args: bool = True
     """Decode ``z = z_max tanh(u / z_max)`` of the encoder's sample ``u``, the squashing the RL policy applies, so
     that pretraining and RL share one argument space (False: the raw sample, as 0.1 did)."""
@@ -222,6 +225,7 @@ class PretrainConfig(TrainConfig):
             use_progress=self.use_progress,
             autoregressive=self.autoregressive,
             decoder_training=self.decoder_training,
+            decoder=self.decoder,
             arg_bound=self.z_max if self.squash_args else None,
             cond_dim=cond_dim,
         )
@@ -627,6 +631,7 @@ def build_windows(
         "obs_spec": model_config.obs_spec,
         "language": language,
         "cond_dim": model_config.cond_dim,
+        "step_obs": model_config.decoder == "closed_loop",
     }
     train = SkillWindows(dataset, train_seg, seed=config.seed, **kwargs)
     val = SkillWindows(dataset, val_seg, seed=config.seed + 1, **kwargs) if len(val_seg) else None

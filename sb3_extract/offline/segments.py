@@ -201,6 +201,8 @@ class SkillWindows(Dataset):
     :param seed: seed of the window offsets (the offsets of epoch ``e`` depend only on ``(seed, e)``)
     :param language: optional ``(n_trajectories, D)`` per-trajectory language embeddings (``"language"`` key)
     :param cond_dim: if > 0, ``batch["cond"]`` is the trajectory's language embedding (must have this size)
+    :param step_obs: also give ``batch["step_obs"]``, the observation of every window step (B, T, ...), for
+        closed-loop decoders (padding steps repeat the window's last observation)
     """
 
     def __init__(
@@ -213,6 +215,7 @@ class SkillWindows(Dataset):
         seed: int = 0,
         language: np.ndarray | None = None,
         cond_dim: int = 0,
+        step_obs: bool = False,
     ) -> None:
         if max_len < 1:
             raise ValueError(f"max_len must be >= 1, got {max_len}")
@@ -227,6 +230,7 @@ class SkillWindows(Dataset):
         flat_obs = np.concatenate([t.observations for t in dataset]).astype(np.float32, copy=False)
         self.language = None if language is None else np.asarray(language, dtype=np.float32)
         self.cond_dim = int(cond_dim)
+        self.step_obs = bool(step_obs)
         if self.cond_dim and (self.language is None or self.language.shape != (len(dataset), self.cond_dim)):
             raise ValueError(f"cond_dim={cond_dim} needs language embeddings of shape ({len(dataset)}, {cond_dim})")
         self.gather_obs = _ObsGather(obs_spec, dataset, flat_obs, self.language)
@@ -265,6 +269,15 @@ class SkillWindows(Dataset):
         if self.cond_dim:
             assert self.language is not None
             batch["cond"] = th.from_numpy(self.language[traj])
+        if self.step_obs:
+            local = local_start[:, None] + (gather - flat_start[:, None])
+            rows = np.repeat(traj, len(steps))
+            flat = self.gather_obs(rows, local.reshape(-1), gather.reshape(-1))
+            shape = (len(idx), len(steps))
+            if isinstance(flat, dict):
+                batch["step_obs"] = {key: value.reshape(*shape, *value.shape[1:]) for key, value in flat.items()}
+            else:
+                batch["step_obs"] = flat.reshape(*shape, *flat.shape[1:])
         return batch
 
 
