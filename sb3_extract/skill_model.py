@@ -317,7 +317,8 @@ class SkillDecoder(nn.Module):
     def _begin(self, static: th.Tensor) -> DecoderState:
         weight_ih, weight_hh, bias_ih, bias_hh = self.lstm.all_weights[0]
         first_gates = F.linear(static, weight_ih[:, : self.n_static], bias_ih + bias_hh)
-        later_gates, recurrent = first_gates, weight_hh
+        later_gates: th.Tensor = first_gates
+        recurrent: th.Tensor = weight_hh
         if self.config.autoregressive:
             w_prev = weight_ih[:, self.n_static + self.n_obs :]
             recurrent = weight_hh + w_prev @ self.action_head.weight
