@@ -99,6 +99,7 @@ def test_extract_then_pretrain_then_inspect(tmp_path, data_file, capsys, caplog)
     assert main(["inspect", str(library_path)]) == 0
     text = capsys.readouterr().out
     assert "skills K=2" in text and "pretrain: 3 epochs" in text
+    assert "decoder: open_loop, autoregressive=True, trained free_running; arguments squashed to +-2.0" in text
     assert main(["inspect", str(library_path), "--json"]) == 0
     meta = json.loads(capsys.readouterr().out)
     assert meta["model_config"]["n_skills"] == 2 and meta["has_clustering"] is True

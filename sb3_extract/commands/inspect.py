@@ -31,6 +31,11 @@ def run(args: argparse.Namespace) -> int:
         f"max_skill_len={library.max_skill_len}, progress_threshold={library.progress_threshold}, z_max={library.z_max}"
     )
     print(f"  actions: {config.action_dim}-d, low={library.action_low.tolist()}, high={library.action_high.tolist()}")
+    squash = "not squashed" if config.arg_bound is None else f"squashed to +-{config.arg_bound}"
+    print(
+        f"  decoder: {config.decoder}, autoregressive={config.autoregressive}, trained {config.decoder_training}; "
+        f"arguments {squash}"
+    )
     print(f"  prior observations: {json.dumps(config.obs_spec)}; cond_dim={config.cond_dim}")
     print(
         f"  env_id: {library.env_id}; embedder: {json.dumps(library.embedder.get('name', library.embedder))}; "
