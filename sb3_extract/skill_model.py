@@ -300,8 +300,9 @@ class SkillDecoder(nn.Module):
             out, _ = self.lstm(th.cat(parts, dim=-1))
             return self.action_head(out), self.progress_head(out).squeeze(-1)
         state = self._begin(static)
-        obs_gates = None if features is None else F.linear(features, self._obs_weights())
-        hiddens = [self._advance(state, None if obs_gates is None else obs_gates[:, t]) for t in range(steps)]
+        # unbind, not indexing per step: the backward of t indexings would zero-fill the whole (B, T, 4H) gates T times
+        obs_gates = [None] * steps if features is None else F.linear(features, self._obs_weights()).unbind(1)
+        hiddens = [self._advance(state, obs_gates[t]) for t in range(steps)]
         stacked = th.stack(hiddens, dim=1)
         return self.action_head(stacked), self.progress_head(stacked).squeeze(-1)
 
