@@ -11,8 +11,11 @@ the kitchen with the episode's own subtask order:
 - ``skills``: every extracted segment cut into windows of the library's maximum length, each window encoded by the
   library's argument encoder (posterior mean ``z``) and decoded by its decoder, ``(d, z)`` exactly as the data
   labels them. RL can only do as well as this where it picks the same skills, though it can pick other arguments.
+  A closed-loop library (``decoder="closed_loop"``) runs each window one decoder step per env step on the states
+  the replay meets, as ``SkillEnvWrapper`` would.
 
-It also prints the decoder's open-loop action error on those windows (mean ``|a_hat - a|`` per action dimension and
+It also prints the decoder's action error on those windows (for a closed-loop library: of the actions it executed
+along the replay) (mean ``|a_hat - a|`` per action dimension and
 the mean ``|sum_t (a_hat_t - a_t)|`` per window: the position-target drift, since kitchen actions are joint-velocity
 commands) and the predicted skill length against the window's. With ``--prior-episodes N`` it also runs the library's
 priors alone in the kitchen target task (``d ~ p_d(d|s)``, ``z ~ p_z(z|s,d)`` squashed as PriorSAC squashes it, and
@@ -43,11 +46,9 @@ if str(REPO) not in sys.path:  # `python benchmarks/skill_replay.py` from a chec
     sys.path.insert(0, str(REPO))
 
 
-def skill_plan(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[np.ndarray, list[dict[str, float]]]:
-    """The episode's actions as the library reconstructs them, window by window, and per-window error statistics.
-
-    All windows of the episode go through the encoder in one batch and through the decoder in one batch.
-    """
+def encode_windows(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[list[tuple[int, int, int]], np.ndarray]:
+    """The episode's segments cut into windows of the library's maximum length, ``(start, end, skill)``, and the
+    argument the library's encoder gives each (posterior mean, in the decoder's space), all windows in one batch."""
     import torch as th
 
     max_len = library.max_skill_len
@@ -57,30 +58,84 @@ def skill_plan(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[
     for row, (start, end, _) in enumerate(windows):
         padded[row, : end - start] = actions[start:end]
         mask[row, : end - start] = True
-    skills = np.array([skill for _, _, skill in windows])
-    with th.no_grad():
-        z, _ = library.model.encoder(th.from_numpy(padded), th.from_numpy(mask), th.from_numpy(skills))
-    decoded, progress = library.decode(skills, z.numpy())
+    skills = th.as_tensor([skill for _, _, skill in windows])
+    z = library.model.encode(th.from_numpy(padded), th.from_numpy(mask), skills)
+    return windows, z.numpy()
+
+
+def _window_stats(executed: np.ndarray, recorded: np.ndarray, predicted_length: int) -> dict[str, float]:
+    error = executed - recorded
+    return {"abs_error": float(np.abs(error).mean()), "drift": float(np.abs(error.sum(0)).mean()),
+            "predicted_length": predicted_length, "length": len(recorded)}
+
+
+def skill_plan(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[np.ndarray, list[dict[str, float]]]:
+    """The episode's actions as an open-loop library reconstructs them, window by window, and per-window error
+    statistics. All windows of the episode go through the encoder in one batch and through the decoder in one batch.
+    """
+    windows, z = encode_windows(library, actions, segments)
+    decoded, progress = library.decode(np.array([skill for _, _, skill in windows]), z)
     planned, stats = [], []
     for row, (start, end, _) in enumerate(windows):
         window = np.clip(decoded[row, : end - start], library.action_low, library.action_high)
-        error = window - actions[start:end]
         planned.append(window)
-        stats.append({"abs_error": float(np.abs(error).mean()), "drift": float(np.abs(error.sum(0)).mean()),
-                      "predicted_length": library.skill_length(progress[row]), "length": end - start})
+        stats.append(_window_stats(window, actions[start:end], library.skill_length(progress[row])))
     return np.concatenate(planned).astype(np.float32), stats
 
 
-def replay(order: list[str], sim_state: np.ndarray, plan: np.ndarray, robot_noise: float, seed: int) -> int:
-    """Subtasks of ``order`` completed when ``plan`` runs open loop from ``sim_state``."""
+class ClosedLoopPlayer:
+    """A closed-loop library's reconstruction of an episode: each window's ``(d, z)`` runs for the window's recorded
+    length, one decoder step per env step on the states the replay meets (``player(obs) -> action``, ``None`` at the
+    end). It keeps what it executed, for :meth:`stats`."""
+
+    def __init__(self, library: Any, actions: np.ndarray, segments: list[Any]) -> None:
+        self.library = library
+        self.recorded = actions
+        self.windows, self.z = encode_windows(library, actions, segments)
+        self.executed: list[np.ndarray] = []
+        self.predicted_lengths: list[int] = []
+        self._obs: np.ndarray | None = None
+        self._actions = self._run()
+
+    def _run(self) -> Any:
+        for (start, end, skill), z in zip(self.windows, self.z, strict=True):
+            state = self.library.begin(skill, z[None])
+            stop = end - start
+            for step in range(end - start):
+                action, progress = self.library.advance(state, np.asarray(self._obs)[None])
+                if stop == end - start and progress[0] >= self.library.progress_threshold:
+                    stop = step + 1  # where the skill would have stopped itself
+                action = np.clip(action[0], self.library.action_low, self.library.action_high)
+                self.executed.append(action)
+                yield action
+            self.predicted_lengths.append(stop)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray | None:
+        self._obs = obs
+        return next(self._actions, None)
+
+    def stats(self) -> list[dict[str, float]]:
+        """Per-window errors of the executed actions against the recorded ones (after the replay)."""
+        executed = np.asarray(self.executed)
+        return [_window_stats(executed[start:end], self.recorded[start:end], length)
+                for (start, end, _), length in zip(self.windows, self.predicted_lengths, strict=True)]
+
+
+def replay(order: list[str], sim_state: np.ndarray, plan: Any, robot_noise: float, seed: int) -> int:
+    """Subtasks of ``order`` completed when ``plan`` runs from ``sim_state``: an array of actions (open loop) or a
+    function ``obs -> action`` (``None`` to stop) that sees every state (closed loop)."""
     from sb3_extract.envs.kitchen import KitchenTaskEnv
 
     env = KitchenTaskEnv(tasks=order, max_episode_steps=None, robot_noise_ratio=robot_noise)
     try:
         env.reset(seed=seed)
-        env.set_sim_state(sim_state)
-        for action in plan:
-            env.step(action)
+        obs = env.set_sim_state(sim_state)
+        if callable(plan):
+            while (action := plan(obs)) is not None:
+                obs = env.step(action)[0]
+        else:
+            for action in plan:
+                env.step(action)
         return int(env.tasks_completed)
     finally:
         env.close()
@@ -120,14 +175,18 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
         subtasks = [int(s) for s in dict.fromkeys(np.asarray(episode.infos["subtask"]).tolist()) if s >= 0]
         order = [ALL_SUBTASKS[s] for s in subtasks]
         actions = np.asarray(episode.actions, dtype=np.float32)
-        plan, stats = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
+        segments = sorted(by_episode[index], key=lambda s: s.start)
+        if library.closed_loop:
+            plan: Any = ClosedLoopPlayer(library, actions, segments)
+        else:
+            plan, stats = skill_plan(library, actions, segments)
         sim_state = np.asarray(episode.infos["sim_state"][0])
         results.append({
             "episode": index, "order": order, "data": int(episode.infos["tasks_completed"][-1]),
             "raw": replay(order, sim_state, actions, robot_noise, seed=seeds[index]),
             "skills": replay(order, sim_state, plan, robot_noise, seed=seeds[index]),
         })
-        windows.extend(stats)
+        windows.extend(plan.stats() if library.closed_loop else stats)
         print(json.dumps(results[-1]), flush=True)
     if not results:
         raise ValueError(f"{dataset_path} has no episodes to replay")

@@ -42,6 +42,31 @@ def _load_script(name: str):
 harness = _load_script("run.py")
 
 
+def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
+    import numpy as np
+    from gymnasium import spaces
+
+    from sb3_extract.offline.cluster import Segment
+    from sb3_extract.testing import make_tiny_library
+
+    replay = _load_script("skill_replay.py")
+    library = make_tiny_library(spaces.Box(-1, 1, (4,)), spaces.Box(-1, 1, (9,)), n_skills=2, max_len=10,
+                                decoder="closed_loop")
+    actions = np.random.default_rng(0).uniform(-1, 1, (14, 9)).astype(np.float32)
+    segments = [Segment(0, 0, 12, 1), Segment(0, 12, 14, 0)]
+    player = replay.ClosedLoopPlayer(library, actions, segments)
+    observations = np.random.default_rng(1).normal(size=(15, 4)).astype(np.float32)
+    executed = []
+    while (action := player(observations[len(executed)])) is not None:
+        executed.append(action)
+    assert len(executed) == 14 and [w["length"] for w in player.stats()] == [10, 2, 2]
+    # the first window's actions are the decoder's, step by step, on those states
+    state = library.begin(1, player.z[0][None])
+    for t in range(10):
+        expected, _ = library.advance(state, observations[t][None])
+        np.testing.assert_allclose(executed[t], np.clip(expected[0], -1, 1), rtol=1e-6)
+
+
 def test_skill_plan_covers_every_step_in_windows():
     # a 23-step segment and a 4-step one, max length 10: windows 10 + 10 + 3 and 4, in order, as many steps as the data
     import numpy as np
@@ -56,6 +81,16 @@ def test_skill_plan_covers_every_step_in_windows():
     plan, stats = replay.skill_plan(library, actions, [Segment(0, 0, 23, 1), Segment(0, 23, 27, 0)])
     assert plan.shape == actions.shape and np.all(np.abs(plan) <= 1)
     assert [w["length"] for w in stats] == [10, 10, 3, 4]
+
+
+def test_closed_loop_variants_derive_from_their_base_section(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY_CONFIG)
+    loaded = harness.load_config(config)
+    assert loaded["extract_cl"]["pretrain"] == {**loaded["extract"]["pretrain"], "decoder": "closed_loop"}
+    assert loaded["spirl_cl"]["algo"] == loaded["spirl"]["algo"] and "decoder" not in loaded["spirl"]["pretrain"]
+    config.write_text(TINY_CONFIG + "spirl_cl:\n  horizon: 5\n")
+    assert harness.load_config(config)["spirl_cl"] == {"horizon": 5}  # a section of its own replaces the default
 
 
 def _run(*args: str) -> str:
@@ -100,12 +135,18 @@ def test_sweep_report_and_resume(tmp_path):
     assert log.count("skipped") == 4
     assert csv_path.read_text() == before
 
-    # a longer budget resumes from the checkpoint (model + replay buffer), not from scratch
-    log = _run("--methods", "sac,spirl", "--env-steps", "120", "--jobs", "1", *common)
+    # a longer budget resumes from the checkpoint (model + replay buffer), not from scratch; a closed-loop variant
+    # gets its own library (same extraction)
+    log = _run("--methods", "sac,spirl,extract_cl", "--env-steps", "120", "--jobs", "1", *common)
     assert "[sac seed 0] resuming from 80 env steps" in log
     assert "[spirl seed 0] resuming from 80 env steps" in log
     rows = _rows(csv_path)
-    assert len(rows) == 14
+    assert len(rows) == 18
+    assert [int(r["env_steps"]) for r in rows if r["method"] == "extract_cl"] == [0, 40, 80, 120]
+    from sb3_extract.library import SkillLibrary
+
+    assert SkillLibrary.load(next(cache.glob("library_extract_cl_*/final_library"))).closed_loop
+    assert len(list(cache.glob("extraction_*"))) == 1
     sac = [r for r in rows if r["method"] == "sac"]
     assert [int(r["env_steps"]) for r in sac] == [0, 40, 80, 120]
     assert float(sac[-1]["train_wall_s"]) >= float(sac[-2]["train_wall_s"])  # cumulative over the two sessions
@@ -119,7 +160,7 @@ def test_sweep_report_and_resume(tmp_path):
 
     # skill_replay.py on the sweep's cached dataset, extraction and EXTRACT library
     replay = _load_script("skill_replay.py")
-    library = str(next(cache.glob("library_extract_*/final_library")))
+    library = str(next(p for p in cache.glob("library_extract_*/final_library") if "_cl_" not in str(p)))
     dataset = str(next(cache.glob("dataset_e3_s0_g*")))
     result = replay.evaluate(library, dataset, str(next(cache.glob("extraction_*"))), 2, 0.01)
     assert result["episodes"] == 2 and [r["episode"] for r in result["results"]] == [0, 1]
@@ -135,6 +176,11 @@ def test_sweep_report_and_resume(tmp_path):
     skills = priors["deterministic"]["skills"]
     assert all(seq and all(0 <= k < 2 for k in seq) for seq in skills)
     assert replay.prior_rollouts(library, 2, max_episode_steps=25)["deterministic"]["skills"] == skills
+    # a closed-loop library is replayed one decoder step per env step, over as many steps as the data
+    cl_library = str(next(cache.glob("library_extract_cl_*/final_library")))
+    result = replay.evaluate(cl_library, dataset, str(next(cache.glob("extraction_*"))), 2, 0.01)
+    assert result["episodes"] == 2 and all(0 <= r["skills"] <= 4 for r in result["results"])
+    assert 1 <= result["summary"]["predicted_length"] <= 10 and result["summary"]["abs_error"] > 0
 
 
 def test_raw_replay_reproduces_generated_episodes(tmp_path):
