@@ -292,11 +292,12 @@ def generate_episode(
 def _episode_job(args: tuple) -> dict[str, Any]:
     # clean data: an episode that does not complete its order is drawn again (new start, plans and noise), up to
     # MAX_DRAWS times; if no draw completes, the first one is kept
-    keep_failures = args[6]
-    first = episode = generate_episode(*args)
+    index, seed, order, max_steps, action_noise, variation, keep_failures = args
+    settings = dict(max_steps=max_steps, action_noise=action_noise, variation=variation, keep_failures=keep_failures)
+    first = episode = generate_episode(index, seed, order, **settings)
     draws = 1
     while not keep_failures and not episode["terminations"].any() and draws < MAX_DRAWS:
-        episode = generate_episode(*args, draw=draws)
+        episode = generate_episode(index, seed, order, **settings, draw=draws)
         draws += 1
     if not episode["terminations"].any():
         episode = first

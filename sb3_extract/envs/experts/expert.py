@@ -161,8 +161,9 @@ class KitchenExpert:
         if self._last_action is None:
             return action
         beta = self.smoothing
-        if not self.finished and self._phase < len(self._plan) and self._plan[self._phase].smoothing is not None:
-            beta = float(self._plan[self._phase].smoothing)
+        phase_smoothing = self._plan[self._phase].smoothing if not self.finished and self._phase < len(self._plan) else None
+        if phase_smoothing is not None:
+            beta = float(phase_smoothing)
         return (1.0 - beta) * action + beta * self._last_action
 
     def _act(self) -> np.ndarray:
