@@ -18,7 +18,7 @@ depends on it.
 Usage::
 
     python benchmarks/throughput.py [--env sb3_extract/KitchenMKBL-v0 | --env toy] [--steps 3000] [--sac-steps 300]
-        [--rounds 5] [--library PATH] [--threads 1] [--device cpu] [--net-arch 256,256 --arg-layer 1]
+        [--rounds 5] [--library PATH | --decoder closed_loop] [--threads 1] [--device cpu] [--net-arch 256,256 --arg-layer 1]
 
 ``--net-arch`` / ``--arg-layer`` set PriorSAC's critics (default: its own, the authors' 5 x 256 with the argument at
 the input; ``256,256`` with ``--arg-layer 1`` is the 0.1 critic).
@@ -57,11 +57,11 @@ def make_env(env_id: str) -> gym.Env:
     return gym.make(env_id)
 
 
-def paper_sized_library(env: gym.Env, seed: int) -> SkillLibrary:
+def paper_sized_library(env: gym.Env, seed: int, decoder: str = "open_loop") -> SkillLibrary:
     th.manual_seed(seed)
     assert isinstance(env.action_space, gym.spaces.Box)
     config = SkillModelConfig(
-        action_dim=int(np.prod(env.action_space.shape)), obs_spec=obs_spec_from_space(env.observation_space)
+        action_dim=int(np.prod(env.action_space.shape)), obs_spec=obs_spec_from_space(env.observation_space), decoder=decoder
     )
     return SkillLibrary(SkillModel(config), env.action_space.low, env.action_space.high)
 
@@ -101,6 +101,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1: no oversubscription on a shared CPU)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--decoder", default="open_loop", choices=["open_loop", "closed_loop"],
+                        help="decoder of the random library (ignored with --library)")
     parser.add_argument("--net-arch", default=None, help="PriorSAC critic layers, e.g. 256,256 (default: PriorSAC's)")
     parser.add_argument("--arg-layer", type=int, default=0, help="critic layer where the argument joins (0: input)")
     args = parser.parse_args()
@@ -118,7 +120,7 @@ def main() -> None:
 
     raw_env = RawEnv(env_id, args.seed)
     inner = make_env(env_id)
-    library = SkillLibrary.load(args.library) if args.library else paper_sized_library(inner, args.seed)
+    library = SkillLibrary.load(args.library) if args.library else paper_sized_library(inner, args.seed, args.decoder)
     prior_sac = PriorSAC("SkillPolicy", SkillEnvWrapper(inner, library, gamma=0.99), seed=args.seed, device=args.device,
                          policy_kwargs=policy_kwargs)
     sac = SAC("MlpPolicy", make_env(env_id), seed=args.seed, device=args.device)  # both with default settings
@@ -158,7 +160,8 @@ def main() -> None:
         "prior_sac_sequential_sps": round(statistics.median(rounds["prior_sac_sequential"]), 1),
         "rounds": {key: [round(v, 1) for v in values] for key, values in rounds.items()},
         "mean_skill_length": round(mean_tau, 2),
-        "library": args.library or "random, paper-sized",
+        "library": args.library or f"random, paper-sized, {args.decoder}",
+        "decoder": library.config.decoder,
         "critic": {"net_arch": prior_sac.policy.net_arch, "arg_layer": prior_sac.policy.arg_layer},
         "threads": args.threads,
         "device": args.device,
