@@ -270,7 +270,7 @@ def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: in
     from stable_baselines3.common.env_util import make_vec_env
 
     import sb3_extract
-    from sb3_extract.envs.wrapper import SkillEnvWrapper
+    from sb3_extract.wrapper import SkillEnvWrapper
 
     skill = method in SKILL_METHODS
     return make_vec_env(

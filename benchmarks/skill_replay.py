@@ -206,8 +206,8 @@ def prior_rollouts(library_path: str, episodes: int, max_episode_steps: int = 28
 
     import sb3_extract
     from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
-    from sb3_extract.envs.wrapper import SkillEnvWrapper
     from sb3_extract.library import SkillLibrary
+    from sb3_extract.wrapper import SkillEnvWrapper
 
     th.set_num_threads(1)
     library = SkillLibrary.load(library_path, device="cpu")

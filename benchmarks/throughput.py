@@ -42,11 +42,11 @@ from stable_baselines3 import SAC
 
 import sb3_extract  # noqa: F401  (registers the kitchen env id)
 from sb3_extract.algos import PriorSAC
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 from sb3_extract.nets import obs_spec_from_space
 from sb3_extract.skill_model import SkillModel, SkillModelConfig
 from sb3_extract.testing import PointGoalEnv
+from sb3_extract.wrapper import SkillEnvWrapper
 
 KITCHEN = sb3_extract.KITCHEN_TARGET_ENV_ID
 

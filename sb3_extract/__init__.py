@@ -4,9 +4,9 @@ import gymnasium as gym
 
 from sb3_extract.envs.libero_env import register_libero_envs
 from sb3_extract.envs.robosuite_env import register_robosuite_envs
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 from sb3_extract.skill_model import SkillModel, SkillModelConfig
+from sb3_extract.wrapper import SkillEnvWrapper
 
 __version__ = "0.1.0"
 

@@ -125,7 +125,7 @@ def _make_env(library_path: str, gamma: float, monitor_dir: str | None, n_envs: 
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     import sb3_extract  # noqa: F401  (registers the kitchen env)
-    from sb3_extract.envs.wrapper import SkillEnvWrapper
+    from sb3_extract.wrapper import SkillEnvWrapper
 
     return make_vec_env(
         sb3_extract.KITCHEN_TARGET_ENV_ID,

@@ -5,7 +5,7 @@ For a segment of skill ``d`` with actions ``a_1..a_T`` starting in state ``s_1``
 * argument encoder ``q(z | a_1..a_T, d)`` (LSTM), ``z`` in ``R^{z_dim}``;
 * LSTM decoder ``p(a_t, l_t | z, d)`` predicting the action and the progress ``l_t = t / T`` (optionally
   autoregressive, ``p(a_t, l_t | z, d, \\hat a_{<t})``). By default it is trained **free-running**, exactly as
-  :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper` runs it: each step's input is the decoder's own previous
+  :class:`~sb3_extract.wrapper.SkillEnvWrapper` runs it: each step's input is the decoder's own previous
   action (``decoder_training="free_running"``, as the authors' code); ``"teacher_forcing"`` feeds the recorded
   previous action instead (our 0.1 default, which suffers from exposure bias when the skill is executed);
 * ``decoder="closed_loop"`` adds the observation of each step to the decoder's input, ``p(a_t, l_t | z, d, s_t)``
@@ -403,7 +403,7 @@ class SkillModel(nn.Module):
         """Open-loop reconstruction error as the skills are executed: ``||a - rollout(encode(a))||^2`` per valid step.
 
         The argument is the encoder's mean (no sampling) and the decoder runs free, whatever ``decoder_training``
-        is, so this measures what :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper` would execute. Batch as in
+        is, so this measures what :class:`~sb3_extract.wrapper.SkillEnvWrapper` would execute. Batch as in
         :meth:`loss`; returns a scalar.
         """
         actions, mask, skill = batch["actions"], batch["mask"], batch["skill"]

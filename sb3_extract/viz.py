@@ -285,18 +285,16 @@ def plot_length_summary(stats: Mapping[str, Any], path: str | os.PathLike, title
 
 def kitchen_state_renderer(size: int = 96) -> Callable[[np.ndarray], np.ndarray]:
     """``states -> frames`` for recorded Franka Kitchen simulator states, with one kitchen model shared by all calls
-    (:func:`sb3_extract.envs.pixels.render_states`, the pixel observations' render settings).
+    (:func:`sb3_extract.envs.kitchen.render_states`, the pixel observations' render settings).
 
     :param size: frame height and width
     """
     model: list[Any] = []
 
     def render(states: np.ndarray) -> np.ndarray:
-        from sb3_extract.envs.pixels import render_states
+        from sb3_extract.envs.kitchen import KitchenTaskEnv, render_states
 
         if not model:
-            from sb3_extract.envs.kitchen import KitchenTaskEnv
-
             model.append(KitchenTaskEnv().model)  # built once: making the kitchen takes about a second
         return render_states(states, width=size, height=size, model=model[0])
 

@@ -271,14 +271,14 @@ def check_env_wrappers(
     """
     import gymnasium as gym
 
-    from sb3_extract.envs.wrapper import SkillEnvWrapper
     from sb3_extract.library import SkillLibrary
+    from sb3_extract.wrapper import SkillEnvWrapper
 
     where = f"{source}, entry {env_id!r}"
     entries = _wrapper_entries(hyperparams)
     classes = [_import(name) for name, _ in entries]
     skill_entries = [i for i, cls in enumerate(classes) if isinstance(cls, type) and issubclass(cls, SkillEnvWrapper)]
-    example = "env_wrapper:\n  - sb3_extract.envs.wrapper.SkillEnvWrapper:\n      library: runs/demo/library"
+    example = "env_wrapper:\n  - sb3_extract.SkillEnvWrapper:\n      library: runs/demo/library"
     if algo == ALGO and not skill_entries:
         raise ZooConfigError(f"{where}: prior_sac needs the env wrapped by SkillEnvWrapper; add\n{example}")
     libraries = []

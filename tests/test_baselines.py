@@ -20,9 +20,9 @@ from sb3_extract.baselines import (
     pretrain_spirl_library,
     spirl_pretrain_config,
 )
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
 from sb3_extract.testing import PointGoalEnv
+from sb3_extract.wrapper import SkillEnvWrapper
 
 
 def _spans(segments):

@@ -10,11 +10,11 @@ from _offline_data import TINY, make_dataset
 
 from sb3_extract.cli import main
 from sb3_extract.commands import COMMAND_MODULES, load_commands
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
 from sb3_extract.offline.extraction_io import load_extraction
 from sb3_extract.testing import PointGoalEnv
+from sb3_extract.wrapper import SkillEnvWrapper
 
 EXTRACT_FLAGS = ["--embedder", "action", "--n-skills", "2", "--smoothing-window", "3", "--n-init", "1", "--no-progress-bar"]
 

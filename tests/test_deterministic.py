@@ -5,8 +5,8 @@ import torch as th
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_extract.algos import PriorSAC
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.testing import PointGoalEnv, make_tiny_library
+from sb3_extract.wrapper import SkillEnvWrapper
 
 th.set_num_threads(1)
 

@@ -4,7 +4,6 @@ import torch as th
 from _offline_data import TINY, extract, make_dataset
 
 from sb3_extract.cli import main
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.cluster import SkillClusterer, segment
 from sb3_extract.offline.embed import embed_dataset, make_embedder
@@ -12,6 +11,7 @@ from sb3_extract.offline.extraction_io import read_segments_csv
 from sb3_extract.offline.finetune import FinetuneConfig, finetune_library, label_with_library
 from sb3_extract.offline.pretrain import PretrainConfig, pretrain_library
 from sb3_extract.testing import PointGoalEnv, make_tiny_library
+from sb3_extract.wrapper import SkillEnvWrapper
 
 FT = {k: v for k, v in TINY.items() if k in ("batch_size", "progress_bar", "tensorboard")}
 

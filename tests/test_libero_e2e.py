@@ -132,12 +132,12 @@ def test_language_conditioned_pipeline_on_robosuite(tmp_path):
     from sb3_extract.algos import PriorSAC
     from sb3_extract.envs.robosuite_data import generate_demos, load_robosuite_hdf5
     from sb3_extract.envs.robosuite_env import RobosuiteEnv
-    from sb3_extract.envs.wrapper import SkillEnvWrapper
     from sb3_extract.language import MINILM_DIM, LanguageEmbedder, default_embedder
     from sb3_extract.library import SkillLibrary
     from sb3_extract.offline import ClusterConfig, embed_dataset, extract_skills, make_embedder
     from sb3_extract.offline.finetune import FinetuneConfig, finetune_library
     from sb3_extract.offline.pretrain import PretrainConfig, pretrain_library
+    from sb3_extract.wrapper import SkillEnvWrapper
 
     instruction = "lift the red cube"
     generate_demos(tmp_path / "lift.hdf5", "Lift", n_demos=4, seed=0, instruction=instruction, max_steps=80)

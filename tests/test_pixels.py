@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from sb3_extract.envs.kitchen import KitchenTaskEnv, make_kitchen_env
-from sb3_extract.envs.pixels import KitchenPixelObservation, render_states
+from sb3_extract.envs.kitchen import KitchenTaskEnv, make_kitchen_env, render_states
+from sb3_extract.envs.pixels import KitchenPixelObservation
 
 
 def test_channels_first_stacked_frames_match_re_rendered_states():

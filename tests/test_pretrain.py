@@ -5,7 +5,6 @@ import pytest
 import torch as th
 from _offline_data import TINY, extract, make_dataset
 
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.cluster import Segment, SkillClusterer
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
@@ -18,6 +17,7 @@ from sb3_extract.offline.pretrain import (
 )
 from sb3_extract.offline.segments import SkillWindows, obs_spec_for, segments_to_array
 from sb3_extract.testing import PointGoalEnv
+from sb3_extract.wrapper import SkillEnvWrapper
 
 
 class _Interrupt(Exception):

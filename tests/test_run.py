@@ -14,8 +14,8 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_extract.algos import PriorSAC
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.testing import PointGoalEnv, make_tiny_library
+from sb3_extract.wrapper import SkillEnvWrapper
 
 th.set_num_threads(1)
 

@@ -12,8 +12,8 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 from sb3_extract import SkillEnvWrapper
-from sb3_extract.envs import flatten_skill_action, unflatten_skill_action
 from sb3_extract.testing import PointGoalEnv, make_tiny_library
+from sb3_extract.wrapper import flatten_skill_action, unflatten_skill_action
 
 
 class CountingEnv(gym.Env):

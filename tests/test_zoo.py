@@ -16,7 +16,7 @@ pytest.importorskip("rl_zoo3")
 
 ENV_ID = "sb3_extract/KitchenMKBL-v0"
 ENV_NAME = "sb3_extract-KitchenMKBL-v0"  # rl-zoo3's folder name for the id
-WRAPPER = "sb3_extract.envs.wrapper.SkillEnvWrapper"
+WRAPPER = "sb3_extract.SkillEnvWrapper"
 CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
 
 
@@ -144,7 +144,7 @@ def test_shipped_configs(conf):
     """Every entry of every shipped config names a registered env and only keys the algorithm or rl-zoo3 takes."""
     from rl_zoo3.utils import ALGOS
 
-    from sb3_extract.envs.wrapper import SkillEnvWrapper
+    from sb3_extract.wrapper import SkillEnvWrapper
 
     zoo.register()
     zoo.register_envs()

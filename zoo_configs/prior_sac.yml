@@ -18,7 +18,7 @@ sb3_extract/KitchenMKBL-v0:
   n_timesteps: !!float 3e6          # the paper's budget; pass -n for a shorter run
   policy: SkillPolicy
   env_wrapper:
-    - sb3_extract.envs.wrapper.SkillEnvWrapper:
+    - sb3_extract.SkillEnvWrapper:
         library: runs/demo/library
         gamma: 0.99                 # only for info["discounted_return"]; must equal `gamma` below with smdp: true
   gamma: 0.99                       # per skill decision (the authors' code); with smdp: true it is per env step
@@ -39,5 +39,5 @@ sb3_extract/KitchenMKBL-v0:
 # use a library pretrained on frames, e.g.
 #   env_wrapper:
 #     - sb3_extract.envs.pixels.KitchenPixelObservation: {width: 64, height: 64, frame_stack: 4}
-#     - sb3_extract.envs.wrapper.SkillEnvWrapper: {library: runs/demo-pixels/library, gamma: 0.99}
+#     - sb3_extract.SkillEnvWrapper: {library: runs/demo-pixels/library, gamma: 0.99}
 #   policy: CnnSkillPolicy

@@ -16,7 +16,7 @@ sb3_extract/RobosuiteLiftLanguage-v0:
   n_timesteps: !!float 1e6
   policy: MultiInputSkillPolicy
   env_wrapper:
-    - sb3_extract.envs.wrapper.SkillEnvWrapper:
+    - sb3_extract.SkillEnvWrapper:
         library: runs/robosuite-lift/finetune/library
         gamma: 0.99                 # must equal `gamma` below (semi-MDP discounting)
         cond_key: language          # the Dict observation key holding the instruction embedding
@@ -37,7 +37,7 @@ sb3_extract/RobosuiteStackLanguage-v0:
   n_timesteps: !!float 1e6
   policy: MultiInputSkillPolicy
   env_wrapper:
-    - sb3_extract.envs.wrapper.SkillEnvWrapper:
+    - sb3_extract.SkillEnvWrapper:
         library: runs/robosuite-stack/finetune/library
         gamma: 0.99
         cond_key: language

@@ -4,7 +4,7 @@ A skill that runs for ``tau`` low-level steps is one semi-MDP transition. By def
 the reference EXTRACT code) the buffer stores the undiscounted reward sum and ``discount = gamma`` per decision.
 With ``smdp=True`` it stores
 
-* ``reward = sum_{t<tau} gamma^t r_t`` (``info["discounted_return"]`` from :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper`)
+* ``reward = sum_{t<tau} gamma^t r_t`` (``info["discounted_return"]`` from :class:`~sb3_extract.wrapper.SkillEnvWrapper`)
 * ``discount = gamma ** tau`` (``tau = info["skill_steps"]``)
 
 so that the critic target ``y = r + discount * (1 - done) * V(s')`` is the exact low-level Bellman backup. Samples
@@ -57,7 +57,7 @@ class _SMDPDiscounts:
             if SKILL_STEPS_KEY not in info or DISCOUNTED_RETURN_KEY not in info:
                 raise ValueError(
                     f"Semi-MDP replay needs info['{SKILL_STEPS_KEY}'] and info['{DISCOUNTED_RETURN_KEY}'] from "
-                    "SkillEnvWrapper; wrap the env with sb3_extract.envs.wrapper.SkillEnvWrapper or pass smdp=False."
+                    "SkillEnvWrapper; wrap the env with sb3_extract.wrapper.SkillEnvWrapper or pass smdp=False."
                 )
             tau = int(info[SKILL_STEPS_KEY])
             if tau < 1:

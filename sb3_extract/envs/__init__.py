@@ -1,11 +1,11 @@
-"""Environments: the skill wrapper, the kitchen target task, pixel observations and robosuite/LIBERO adapters.
+"""Worlds: the kitchen target task, pixel observations, robosuite/LIBERO adapters, scripted experts and data generators.
+
+The skill wrapper that runs a library in any of them is :class:`sb3_extract.wrapper.SkillEnvWrapper`.
 
 The kitchen names are imported lazily: they need the ``kitchen`` extra (gymnasium-robotics, MuJoCo).
 """
 
 from typing import Any
-
-from sb3_extract.envs.wrapper import SkillEnvWrapper, flatten_skill_action, unflatten_skill_action
 
 _LAZY = {
     "KitchenTaskEnv": "sb3_extract.envs.kitchen",
@@ -13,7 +13,7 @@ _LAZY = {
     "TARGET_TASKS": "sb3_extract.envs.kitchen",
     "ALL_SUBTASKS": "sb3_extract.envs.kitchen",
     "KitchenPixelObservation": "sb3_extract.envs.pixels",
-    "render_states": "sb3_extract.envs.pixels",
+    "render_states": "sb3_extract.envs.kitchen",
     "generate_kitchen_dataset": "sb3_extract.envs.kitchen_data",
     "load_kitchen_dataset": "sb3_extract.envs.kitchen_data",
     "default_dataset_path": "sb3_extract.envs.kitchen_data",
@@ -29,4 +29,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'sb3_extract.envs' has no attribute {name!r}")
 
 
-__all__ = ["SkillEnvWrapper", "flatten_skill_action", "unflatten_skill_action", *_LAZY]
+__all__ = list(_LAZY)

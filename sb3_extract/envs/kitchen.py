@@ -42,6 +42,8 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
         "(gymnasium-robotics, mujoco<=3.9.0)"
     ) from exc
 
+from sb3_extract.envs.pixels import KitchenPixelObservation, KitchenRenderer
+
 KITCHEN_TARGET_ENV_ID = "sb3_extract/KitchenMKBL-v0"
 
 #: the paper's target task, in order
@@ -343,10 +345,51 @@ def make_kitchen_env(
     """
     env: gym.Env = KitchenTaskEnv(tasks=tasks, max_episode_steps=max_episode_steps, obs_type=obs_type, **kwargs)
     if pixels:
-        from sb3_extract.envs.pixels import KitchenPixelObservation
-
         env = KitchenPixelObservation(env, width=image_size, height=image_size, frame_stack=frame_stack, keep_state=keep_state)
     return env
+
+
+def render_states(
+    states: Sequence[np.ndarray] | np.ndarray,
+    width: int = 64,
+    height: int = 64,
+    camera: dict[str, Any] | None = None,
+    model: Any = None,
+) -> np.ndarray:
+    """
+    Render frames from recorded simulator states (``infos["sim_state"]`` of a kitchen dataset), with the same settings
+    as :class:`~sb3_extract.envs.pixels.KitchenPixelObservation`.
+
+    :param states: (N, state size) float64 states from :func:`get_sim_state`
+    :param width: frame width
+    :param height: frame height
+    :param camera: free-camera parameters
+    :param model: ``mujoco.MjModel`` to render with (default: a fresh kitchen model)
+    :return: uint8 frames (N, H, W, 3)
+    :raises ValueError: if the states do not fit the model
+    """
+    states = np.asarray(states, dtype=np.float64)
+    if states.ndim != 2:
+        raise ValueError(f"states must be a 2-D array (N, state size), got shape {states.shape}")
+    owner = None
+    if model is None:
+        owner = KitchenTaskEnv()
+        model = owner.model
+    expected = mujoco.mj_stateSize(model, SIM_STATE_SPEC)
+    if states.shape[1] != expected:
+        raise ValueError(f"states have {states.shape[1]} values, the kitchen's integration state has {expected}")
+    data = mujoco.MjData(model)
+    renderer = KitchenRenderer(model, width, height, camera)
+    frames = np.empty((len(states), int(height), int(width), 3), dtype=np.uint8)
+    try:
+        for i, state in enumerate(states):
+            mujoco.mj_setState(model, data, state, SIM_STATE_SPEC)
+            frames[i] = renderer.render(data)
+    finally:
+        renderer.close()
+        if owner is not None:
+            owner.close()
+    return frames
 
 
 def register_envs() -> None:

@@ -17,7 +17,7 @@ order completed in order), ``terminations`` (all four done), ``truncations`` and
 reset and step:
 
 - ``sim_state``: float64 MuJoCo integration state (``mj_getState(..., mjSTATE_INTEGRATION)``), so frames can be
-  rendered later exactly (:func:`sb3_extract.envs.pixels.render_states`);
+  rendered later exactly (:func:`sb3_extract.envs.kitchen.render_states`);
 - ``tasks_completed``: subtasks of the order done so far;
 - ``subtask``: index in :data:`~sb3_extract.envs.kitchen.ALL_SUBTASKS` of the subtask the expert works on next
   (-1 once finished);

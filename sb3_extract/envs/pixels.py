@@ -5,7 +5,8 @@ shadow maps, 8x multisampling, a 2560x1920 offscreen buffer) one frame takes abo
 turns shadows, multisampling and reflections off and sizes the offscreen buffer to the image, which gives tens of
 frames per second at 64x64 (see ``benchmarks/kitchen_experts.py``). Frames then look brighter than the model's default
 renders, so every frame the package produces goes through the same settings: :class:`KitchenPixelObservation` for
-environments and :func:`render_states` for datasets.
+environments and :func:`sb3_extract.envs.kitchen.render_states` for datasets (this module imports no world: the
+kitchen and robosuite adapters import it).
 
 The kitchen's ``step()`` does not run ``mj_forward`` after its last physics substep, so positions lag the state by one
 substep; both paths call ``mj_forward`` before rendering, so a frame re-rendered from a recorded state is exactly the
@@ -19,7 +20,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose a backend
 
 from collections import deque  # noqa: E402
-from collections.abc import Sequence  # noqa: E402
 from typing import Any
 
 import gymnasium as gym  # noqa: E402
@@ -101,8 +101,8 @@ class KitchenRenderer:
 
 class KitchenPixelObservation(gym.ObservationWrapper):
     """
-    Observe rendered frames of a :class:`~sb3_extract.envs.kitchen.KitchenTaskEnv`, channels first (SB3 then does
-    not transpose them): ``Box(0, 255, (3 * frame_stack, H, W), uint8)``, the newest frame last. With
+    Observe rendered frames of a MuJoCo env such as :class:`~sb3_extract.envs.kitchen.KitchenTaskEnv`, channels first
+    (SB3 then does not transpose them): ``Box(0, 255, (3 * frame_stack, H, W), uint8)``, the newest frame last. With
     ``keep_state=True`` the observation is ``{"image": frames, "state": the wrapped observation}``.
 
     :param env: the kitchen env (possibly wrapped)
@@ -162,48 +162,3 @@ class KitchenPixelObservation(gym.ObservationWrapper):
     def close(self) -> None:
         self.renderer.close()
         super().close()
-
-
-def render_states(
-    states: Sequence[np.ndarray] | np.ndarray,
-    width: int = 64,
-    height: int = 64,
-    camera: dict[str, Any] | None = None,
-    model: Any = None,
-) -> np.ndarray:
-    """
-    Render frames from recorded simulator states (``infos["sim_state"]`` of a kitchen dataset), with the same settings
-    as :class:`KitchenPixelObservation`.
-
-    :param states: (N, state size) float64 states from :func:`sb3_extract.envs.kitchen.get_sim_state`
-    :param width: frame width
-    :param height: frame height
-    :param camera: free-camera parameters
-    :param model: ``mujoco.MjModel`` to render with (default: a fresh kitchen model)
-    :return: uint8 frames (N, H, W, 3)
-    :raises ValueError: if the states do not fit the model
-    """
-    from sb3_extract.envs.kitchen import SIM_STATE_SPEC, KitchenTaskEnv
-
-    states = np.asarray(states, dtype=np.float64)
-    if states.ndim != 2:
-        raise ValueError(f"states must be a 2-D array (N, state size), got shape {states.shape}")
-    owner = None
-    if model is None:
-        owner = KitchenTaskEnv()
-        model = owner.model
-    expected = mujoco.mj_stateSize(model, SIM_STATE_SPEC)
-    if states.shape[1] != expected:
-        raise ValueError(f"states have {states.shape[1]} values, the kitchen's integration state has {expected}")
-    data = mujoco.MjData(model)
-    renderer = KitchenRenderer(model, width, height, camera)
-    frames = np.empty((len(states), int(height), int(width), 3), dtype=np.uint8)
-    try:
-        for i, state in enumerate(states):
-            mujoco.mj_setState(model, data, state, SIM_STATE_SPEC)
-            frames[i] = renderer.render(data)
-    finally:
-        renderer.close()
-        if owner is not None:
-            owner.close()
-    return frames

@@ -1,7 +1,7 @@
 """Policies of PriorSAC: a hybrid skill policy initialised from a skill library's priors, and twin skill critics.
 
 The policy acts in the flat storage space ``Box(1 + z_dim)`` = ``[d, z_1..z_n]`` (skill id as a float in column 0),
-which :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper` and SB3's VecEnvs accept as an action.
+which :class:`~sb3_extract.wrapper.SkillEnvWrapper` and SB3's VecEnvs accept as an action.
 
 * actor ``pi(d, z | s) = pi_d(d|s) pi_z(z|s,d)``: trainable copies of the library's ``SkillPrior`` and
   ``ArgumentPrior``; ``z = z_max tanh(u / z_max)`` with ``u ~ N(mean_d(s), std_d(s))``;

@@ -44,8 +44,8 @@ from sb3_extract.algos.prior_sac.policies import (
     SkillPriorPair,
     skill_storage_space,
 )
-from sb3_extract.envs.wrapper import SkillEnvWrapper
 from sb3_extract.library import SkillLibrary
+from sb3_extract.wrapper import SkillEnvWrapper
 
 SelfPriorSAC = TypeVar("SelfPriorSAC", bound="PriorSAC")
 
@@ -102,7 +102,7 @@ class PriorSAC(OffPolicyAlgorithm):
     discrete-SAC style over the skill id (Christodoulou 2019, https://arxiv.org/abs/1910.07207) with one argument
     per skill as in MAPLE (Nasiriany et al. 2022, https://arxiv.org/abs/2110.03655).
 
-    The env must be wrapped by :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper`: its action is a skill ``d`` and
+    The env must be wrapped by :class:`~sb3_extract.wrapper.SkillEnvWrapper`: its action is a skill ``d`` and
     an argument ``z`` that the library's frozen decoder runs for ``tau`` low-level steps. The policy
     ``pi(d, z | s) = pi_d(d|s) pi_z(z|s,d)`` starts as a copy of the priors ``p_d``, ``p_z``; with
     ``z_d ~ pi_z(.|s,d)`` sampled for every skill (``per_skill_args=True``) the soft value is the exact expectation
@@ -272,7 +272,7 @@ class PriorSAC(OffPolicyAlgorithm):
             wrapped = isinstance(env, gym.Env) and is_wrapped(env, SkillEnvWrapper)
         if not wrapped:
             raise ValueError(
-                "PriorSAC needs an env wrapped by sb3_extract.envs.wrapper.SkillEnvWrapper (skill actions), e.g. "
+                "PriorSAC needs an env wrapped by sb3_extract.wrapper.SkillEnvWrapper (skill actions), e.g. "
                 "SkillEnvWrapper(Monitor(gym.make(...)), library) or make_vec_env(..., wrapper_class=SkillEnvWrapper, "
                 f"wrapper_kwargs=dict(library=path)); got {env}"
             )
