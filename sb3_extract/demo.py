@@ -85,8 +85,8 @@ def dataset_stage(out: Path, config: DemoConfig, console: Any) -> Path:
 
 def extract_stage(out: Path, dataset: Any, config: DemoConfig, console: Any) -> Any:
     """Embed, cluster and segment the dataset into ``out/extract`` (reused when present)."""
-    from sb3_extract.commands.extract import ExtractOptions, extract_to_folder
     from sb3_extract.offline.cluster import ClusterConfig
+    from sb3_extract.offline.extract import ExtractOptions, extract_to_folder
     from sb3_extract.offline.extraction_io import load_extraction
 
     folder = out / "extract"

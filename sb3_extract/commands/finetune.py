@@ -7,9 +7,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_extract.commands.common import add_config_argument, open_dataset
+from sb3_extract.commands.common import add_config_argument
 from sb3_extract.commands.config import add_dataclass_arguments, load_yaml_config, resolve
 from sb3_extract.commands.pretrain import load_language
+from sb3_extract.offline.extract import open_dataset
 from sb3_extract.offline.finetune import FinetuneConfig
 
 NAME = "finetune"

@@ -9,8 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_extract.commands.common import add_config_argument, open_dataset
+from sb3_extract.commands.common import add_config_argument
 from sb3_extract.commands.config import add_dataclass_arguments, load_yaml_config, resolve
+from sb3_extract.offline.extract import open_dataset
 from sb3_extract.offline.pretrain import PretrainConfig
 
 NAME = "pretrain"
