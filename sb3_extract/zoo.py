@@ -25,6 +25,9 @@ Examples::
     python -m sb3_extract.zoo train --env sb3_extract/KitchenMKBL-v0 -n 100000 -f logs
     python -m sb3_extract.zoo enjoy --env sb3_extract/KitchenMKBL-v0 -f logs --no-render -n 200
     python -m sb3_extract.zoo optimize --env sb3_extract/KitchenMKBL-v0 -n 50000 --n-trials 20 --storage study.log
+    # one study over several machines: the same command on each, against one database (docs/scaling.md)
+    python -m sb3_extract.zoo optimize --env sb3_extract/KitchenMKBL-v0 -n 50000 --n-trials 10 \\
+        --storage postgresql://user:password@db-host/optuna --study-name kitchen
     python -m sb3_extract.zoo train --algo sac --env sb3_extract/KitchenMKBL-v0   # the flat SAC baseline
 """
 
@@ -52,6 +55,7 @@ __all__ = [
     "ZooConfigError",
     "check_env_wrappers",
     "convert_prior_sac_params",
+    "init_study_storage",
     "main",
     "read_zoo_hyperparams",
     "register",
@@ -358,8 +362,36 @@ def _known_args(rest: list[str], command: str) -> argparse.Namespace:
     parser.add_argument("--load-best", action="store_true")
     parser.add_argument("--load-checkpoint", type=int, default=None)
     parser.add_argument("--load-last-checkpoint", action="store_true")
+    parser.add_argument("--storage", default=None)
     known, _ = parser.parse_known_args(rest)
     return known
+
+
+def init_study_storage(storage: str, attempts: int = 8) -> None:
+    """Create the tables of an Optuna RDB storage (``sqlite:///...``, ``postgresql://...``, ``mysql://...``) if they
+    are missing, retrying while another worker does the same.
+
+    Optuna's schema set-up is not atomic: workers started at once on a fresh database race on it, and all but one fail
+    (``UNIQUE constraint failed: alembic_version.version_num`` on SQLite). Once the tables exist, rl-zoo3's
+    ``create_study(load_if_exists=True)`` lets every worker join the one study. Journal files (``*.log``) need nothing.
+
+    :param storage: the ``--storage`` URL
+    :param attempts: tries before the last error is raised
+    """
+    import random
+    import time
+
+    import optuna
+    from sqlalchemy.exc import SQLAlchemyError
+
+    for attempt in range(attempts):
+        try:
+            optuna.storages.RDBStorage(storage)
+            return
+        except (SQLAlchemyError, optuna.exceptions.StorageInternalError):
+            if attempt == attempts - 1:
+                raise
+            time.sleep(random.uniform(0.1, 0.5) * (attempt + 1))
 
 
 def _default_conf(algo: str, env_id: str) -> str | None:
@@ -473,6 +505,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
 
+    if command != "enjoy" and known.storage is not None and "://" in known.storage:
+        init_study_storage(known.storage)
     if command == "enjoy":
         from rl_zoo3.enjoy import enjoy as run_zoo  # (rl-zoo3's enjoy module also needs `requests`)
     else:

@@ -9,7 +9,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch as th
+import yaml
 from _offline_data import TINY, make_dataset
 
 from sb3_extract.cli import main
@@ -88,3 +90,55 @@ def test_ddp_pretraining_matches_one_process_with_the_same_global_batch(tmp_path
     np.testing.assert_allclose(distributed_losses["train/skill_prior"], losses["train/skill_prior"], rtol=1e-4)
     # only rank 0 wrote: the same run folder as one process
     assert sorted(p.name for p in (tmp_path / "ddp").iterdir()) == sorted(p.name for p in (tmp_path / "one").iterdir())
+
+
+# ------------------------------------------------------------------------------------------- sweeps over machines (RDB)
+KITCHEN = "sb3_extract/KitchenMKBL-v0"
+
+
+def _tiny_kitchen_config(tmp_path: Path) -> Path:
+    """The shipped kitchen zoo entry with a tiny random library and small sizes."""
+    import gymnasium as gym
+
+    from sb3_extract.testing import make_tiny_library
+
+    env = gym.make(KITCHEN)
+    library = make_tiny_library(env.observation_space, env.action_space, n_skills=3, max_len=10, use_progress=False)
+    env.close()
+    path = library.save(tmp_path / "library")
+    table = yaml.safe_load((REPO / "zoo_configs" / "prior_sac.yml").read_text())
+    entry = table[KITCHEN]
+    entry["env_wrapper"][0]["sb3_extract.SkillEnvWrapper"]["library"] = str(path)
+    entry.update(learning_starts=10, batch_size=16, buffer_size=1000, policy_kwargs="dict(net_arch=[32, 32])")
+    conf = tmp_path / "prior_sac.yml"
+    conf.write_text(yaml.safe_dump(table))
+    return conf
+
+
+def test_two_zoo_workers_started_at_once_share_one_optuna_study(tmp_path):
+    optuna = pytest.importorskip("optuna")
+    pytest.importorskip("rl_zoo3")
+    conf = _tiny_kitchen_config(tmp_path)
+    storage = f"sqlite:///{tmp_path / 'study.db'}"
+    # the command of docs/scaling.md: every worker (here two processes, in practice one per machine) gets the same
+    # --storage and --study-name, and its own log folders
+    workers = [
+        subprocess.Popen(
+            [sys.executable, "-m", "sb3_extract.zoo", "optimize", "--env", KITCHEN, "-conf", str(conf),
+             "--storage", storage, "--study-name", "s", "--n-trials", "1", "--n-startup-trials", "1",
+             "-n", "300", "--n-evaluations", "1", "--eval-episodes", "1", "--no-optim-plots", "--num-threads", "1",
+             "-f", str(tmp_path / f"logs{i}"), "--optimization-log-path", str(tmp_path / f"trials{i}")],
+            env=_child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )
+        for i in range(2)
+    ]  # fmt: skip
+    outputs = [worker.communicate(timeout=300)[0] for worker in workers]
+    assert [worker.returncode for worker in workers] == [0, 0], "\n".join(out[-3000:] for out in outputs)
+
+    study = optuna.load_study(study_name="s", storage=storage)
+    trials = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    assert len(trials) == 2 and all(np.isfinite(t.value) for t in trials)
+    # each worker evaluated its own trial of the shared study (rl-zoo3 names the folders by the study's trial number)
+    per_worker = [{p.name for p in (tmp_path / f"trials{i}").iterdir()} for i in range(2)]
+    assert all(len(names) == 1 for names in per_worker)
+    assert set.union(*per_worker) == {f"trial_{t.number}" for t in trials}
