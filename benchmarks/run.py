@@ -208,8 +208,8 @@ def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any],
     horizon = int(section.get("horizon", SPIRL_HORIZON))
     pretrain = _pretrain_config({"pretrain": {"z_dim": 10, "max_len": horizon, "use_progress": False,
                                               **section.get("pretrain", {})}})
-    if pretrain.max_len != horizon:
-        raise ValueError(f"spirl.pretrain.max_len ({pretrain.max_len}) must equal spirl.horizon ({horizon})")
+    if pretrain.model.max_len != horizon:
+        raise ValueError(f"spirl.pretrain.max_len ({pretrain.model.max_len}) must equal spirl.horizon ({horizon})")
     # one skill: the skill prior's loss is identically 0, so its settings are not part of the library's identity
     key = {k: v for k, v in pretrain.to_dict().items() if k != "skill_prior_smoothing"}
     run_dir = cache / f"library_{method}_{short_hash([str(dataset_path.resolve()), horizon, key])}"

@@ -51,15 +51,12 @@ LEGACY_CONFIG_DEFAULTS: dict[str, Any] = {"decoder_training": "teacher_forcing",
 
 
 @dataclass(frozen=True)
-class SkillModelConfig:
-    """Architecture and loss weights of the skill model (the defaults are the paper's)."""
+class SkillArchitecture:
+    """Architecture and loss weights of the skill model, the part that does not come from the data (the defaults are
+    the paper's, kitchen). The one place these fields are defined: :class:`SkillModelConfig` adds the data's sizes
+    to them, and :class:`~sb3_extract.offline.pretrain.PretrainConfig` nests them as ``model`` (its YAML and flags
+    spell them at the top level, e.g. ``hidden_dim: 64`` / ``--hidden-dim 64``)."""
 
-    action_dim: int
-    """Dimension of the low-level action."""
-    obs_spec: ObsSpec
-    """Observation spec of the priors' input (see :mod:`sb3_extract.nets`)."""
-    n_skills: int = 8
-    """Number of discrete skills K (clusters)."""
     z_dim: int = 5
     """Dimension of the continuous skill argument z."""
     hidden_dim: int = 128
@@ -69,16 +66,18 @@ class SkillModelConfig:
     prior_layers: int = 4
     """Number of linear layers of each prior MLP."""
     image_features_dim: int = 128
-    """Output size of the conv encoder for image observations."""
+    """Output size of the priors' conv encoder for image observations."""
     max_len: int = 30
-    """Maximum skill length (30 kitchen, 40 LIBERO); longer segments are trained on random windows."""
+    """Maximum skill length (30 kitchen, 40 LIBERO); longer segments are trained on a random window of this length per
+    epoch."""
     beta: float = 1e-3
     """Weight of the KL term of the VAE."""
     skill_prior_smoothing: float = 0.1
-    """Label smoothing of the skill prior's cross-entropy. Without it, a skill label the state determines drives the
-    prior's logits apart without bound (ranges of 36 nats median on the scripted kitchen data, up to 76); the RL
-    policy starts as a copy of the prior, its softmax is then saturated and its skill choice never moves (gradient
-    ~ pi (1 - pi))."""
+    """Label smoothing eps of the skill prior's cross-entropy (targets (1 - eps) one-hot + eps / K). Without it, a
+    skill label the state determines drives the prior's logits apart without bound (ranges of 36 nats median on the
+    scripted kitchen data, up to 76); the RL policy starts as a copy of the prior, its softmax is then saturated and
+    its skill choice never moves (gradient ~ pi (1 - pi)). eps bounds the logit range by log(1 + K (1 - eps) / eps),
+    4.3 nats for K = 8. 0 gives the paper's plain cross-entropy."""
     use_progress: bool = True
     """Predict the progress l_t = t / T and stop skills on it (False: fixed-length skills, as SPiRL)."""
     autoregressive: bool = True
@@ -91,6 +90,32 @@ class SkillModelConfig:
     """``"open_loop"``: the decoder sees ``(z, d)`` only and a skill's actions are planned when it starts (the paper's);
     ``"closed_loop"``: it also sees the observation at every step, ``p(a_t, l_t | z, d, s_t)`` (SPiRL's closed-loop
     variant), and runs one step per env step."""
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        for key in ("z_dim", "hidden_dim", "prior_hidden_dim", "prior_layers", "image_features_dim", "max_len"):
+            if int(getattr(self, key)) < 1:
+                raise ValueError(f"{name}.{key} must be >= 1, got {getattr(self, key)}")
+        if not 0.0 <= self.skill_prior_smoothing < 1.0:
+            raise ValueError(f"{name}.skill_prior_smoothing must be in [0, 1), got {self.skill_prior_smoothing}")
+        if self.decoder_training not in DECODER_TRAINING_MODES:
+            raise ValueError(f"{name}.decoder_training must be one of {DECODER_TRAINING_MODES}, got {self.decoder_training!r}")
+        if self.decoder not in DECODER_KINDS:
+            raise ValueError(f"{name}.decoder must be one of {DECODER_KINDS}, got {self.decoder!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SkillModelConfig(SkillArchitecture):
+    """Everything the skill model is built from: the :class:`SkillArchitecture` fields plus the sizes that come from
+    the data (action and observation, number of skills, conditioning) and the argument squashing. Saved flat in the
+    library's ``library.json`` (``model_config``)."""
+
+    action_dim: int
+    """Dimension of the low-level action."""
+    obs_spec: ObsSpec
+    """Observation spec of the priors' input (see :mod:`sb3_extract.nets`)."""
+    n_skills: int = 8
+    """Number of discrete skills K (clusters)."""
     arg_bound: float | None = 2.0
     """Squash the encoder's sample ``u`` to ``z = b tanh(u / b)`` before decoding (``b`` = this value, which must equal
     the library's ``z_max``): the RL policy squashes its Gaussian the same way, so pretraining and RL share one
@@ -101,21 +126,19 @@ class SkillModelConfig:
     """Free-form JSON-able metadata (ignored by the model)."""
 
     def __post_init__(self) -> None:
-        for name in ("action_dim", "n_skills", "z_dim", "hidden_dim", "prior_hidden_dim", "prior_layers", "max_len"):
+        super().__post_init__()
+        for name in ("action_dim", "n_skills"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"SkillModelConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.cond_dim < 0:
             raise ValueError(f"SkillModelConfig.cond_dim must be >= 0, got {self.cond_dim}")
-        if not 0.0 <= self.skill_prior_smoothing < 1.0:
-            raise ValueError(f"SkillModelConfig.skill_prior_smoothing must be in [0, 1), got {self.skill_prior_smoothing}")
-        if self.decoder_training not in DECODER_TRAINING_MODES:
-            raise ValueError(
-                f"SkillModelConfig.decoder_training must be one of {DECODER_TRAINING_MODES}, got {self.decoder_training!r}"
-            )
-        if self.decoder not in DECODER_KINDS:
-            raise ValueError(f"SkillModelConfig.decoder must be one of {DECODER_KINDS}, got {self.decoder!r}")
         if self.arg_bound is not None and not self.arg_bound > 0:
             raise ValueError(f"SkillModelConfig.arg_bound must be > 0 or None, got {self.arg_bound}")
+
+    @property
+    def architecture(self) -> SkillArchitecture:
+        """The :class:`SkillArchitecture` part of this config."""
+        return SkillArchitecture(**{f.name: getattr(self, f.name) for f in dataclasses.fields(SkillArchitecture)})
 
     def squash(self, u: th.Tensor) -> th.Tensor:
         """``z = b tanh(u / b)`` with ``b = arg_bound`` (the identity when ``arg_bound`` is None)."""

@@ -64,6 +64,7 @@ def extract(dataset: TrajectoryDataset, n_skills: int = 2):
     return extract_skills(embeddings, ClusterConfig(n_skills=n_skills, smoothing_window=3, n_init=1))
 
 
+#: small pretraining settings in the flat form of YAML files and flags (architecture fields beside the others)
 TINY = dict(
     hidden_dim=16,
     prior_hidden_dim=16,
@@ -75,3 +76,13 @@ TINY = dict(
     progress_bar=False,
     tensorboard=False,
 )
+
+#: the optimisation part of :data:`TINY` (what fine-tuning takes)
+TINY_TRAINING = {k: TINY[k] for k in ("batch_size", "progress_bar", "tensorboard")}
+
+
+def tiny_config(**overrides):
+    """A :class:`PretrainConfig` of the :data:`TINY` sizes; ``overrides`` in the same flat form (e.g. ``z_dim=3``)."""
+    from sb3_extract.offline.pretrain import PretrainConfig
+
+    return PretrainConfig.from_dict({**TINY, **overrides})

@@ -74,7 +74,8 @@ def test_spirl_library_and_prior_sac(tmp_path):
     dataset = _toy_dataset()
     config = spirl_pretrain_config(epochs=2, hidden_dim=16, prior_hidden_dim=16, prior_layers=2, batch_size=8,
                                    val_fraction=0.0, progress_bar=False, tensorboard=False)
-    assert (config.z_dim, config.max_len, config.use_progress) == (10, 10, False)
+    assert (config.model.z_dim, config.model.max_len, config.model.use_progress) == (10, 10, False)
+    assert config.model.hidden_dim == 16 and config.to_dict()["hidden_dim"] == 16
     library = pretrain_spirl_library(dataset, tmp_path / "spirl", config, action_low=-np.ones(2), action_high=np.ones(2))
     assert library.n_skills == 1 and library.z_dim == 10 and library.max_skill_len == 10
     assert (tmp_path / "spirl" / "library").exists()

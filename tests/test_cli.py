@@ -236,3 +236,20 @@ def test_language_conditioned_pretrain(tmp_path, capsys):
     both = ["--language-embeddings", str(tmp_path / "lang.npy"), "--language-model", "default"]
     assert main(["pretrain", *out, "--out", str(tmp_path / "c"), *both]) == 2
     assert "not both" in capsys.readouterr().err
+
+
+def test_architecture_options_flat_or_nested_in_yaml_and_as_flags(tmp_path, data_file):
+    assert _extract(tmp_path, data_file) == 0
+    train = {k: v for k, v in TINY.items() if k in ("batch_size", "progress_bar", "tensorboard")}
+    model = {k: v for k, v in TINY.items() if k not in train}
+    nested = tmp_path / "nested.yaml"
+    nested.write_text(yaml.safe_dump({**train, "epochs": 1, "model": {**model, "hidden_dim": 12}}))
+    common = ["pretrain", "--extraction", str(tmp_path / "skills"), "--config", str(nested)]
+    assert main([*common, "--out", str(tmp_path / "a")]) == 0
+    assert SkillLibrary.load(tmp_path / "a" / "library").config.hidden_dim == 12
+    assert main([*common, "--out", str(tmp_path / "b"), "--hidden-dim", "10"]) == 0  # a flag beats the file
+    assert SkillLibrary.load(tmp_path / "b" / "library").config.hidden_dim == 10
+    both = tmp_path / "both.yaml"
+    both.write_text(yaml.safe_dump({"hidden_dim": 8, "model": {"hidden_dim": 12}}))
+    out = str(tmp_path / "c")
+    assert main(["pretrain", "--extraction", str(tmp_path / "skills"), "--out", out, "--config", str(both)]) == 2

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 import torch as th
-from _offline_data import TINY, extract, make_dataset
+from _offline_data import TINY_TRAINING, extract, make_dataset, tiny_config
 
 from sb3_extract.cli import main
 from sb3_extract.library import SkillLibrary
@@ -9,11 +9,11 @@ from sb3_extract.offline.cluster import SkillClusterer, segment
 from sb3_extract.offline.embed import embed_dataset, make_embedder
 from sb3_extract.offline.extraction_io import read_segments_csv
 from sb3_extract.offline.finetune import FinetuneConfig, finetune_library, label_with_library
-from sb3_extract.offline.pretrain import PretrainConfig, pretrain_library
+from sb3_extract.offline.pretrain import pretrain_library
 from sb3_extract.testing import PointGoalEnv, make_tiny_library
 from sb3_extract.wrapper import SkillEnvWrapper
 
-FT = {k: v for k, v in TINY.items() if k in ("batch_size", "progress_bar", "tensorboard")}
+FT = TINY_TRAINING
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def base(tmp_path_factory):
     root = tmp_path_factory.mktemp("base")
     dataset = make_dataset(n_traj=5, length=20)
     pretrain_library(
-        dataset, extract(dataset), PretrainConfig(epochs=1, **TINY), root / "run", embedder={"name": "action", "kwargs": {}}
+        dataset, extract(dataset), tiny_config(epochs=1), root / "run", embedder={"name": "action", "kwargs": {}}
     )
     return root / "run" / "library"
 

@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from _offline_data import TINY_TRAINING, tiny_config
 from scipy.spatial.transform import Rotation
 
 from sb3_extract.envs import libero_env
@@ -136,7 +137,7 @@ def test_language_conditioned_pipeline_on_robosuite(tmp_path):
     from sb3_extract.library import SkillLibrary
     from sb3_extract.offline import ClusterConfig, embed_dataset, extract_skills, make_embedder
     from sb3_extract.offline.finetune import FinetuneConfig, finetune_library
-    from sb3_extract.offline.pretrain import PretrainConfig, pretrain_library
+    from sb3_extract.offline.pretrain import pretrain_library
     from sb3_extract.wrapper import SkillEnvWrapper
 
     instruction = "lift the red cube"
@@ -152,19 +153,8 @@ def test_language_conditioned_pipeline_on_robosuite(tmp_path):
         # phase 1: skills from state differences (no image weights can be had offline)
         embeddings = embed_dataset(dataset, make_embedder("state"), progress=False)
         extraction = extract_skills(embeddings, ClusterConfig(n_skills=3, smoothing_window=3, n_init=1))
-        tiny = dict(
-            hidden_dim=16,
-            prior_hidden_dim=16,
-            prior_layers=2,
-            image_features_dim=16,
-            z_dim=2,
-            batch_size=8,
-            progress_bar=False,
-            tensorboard=False,
-            device="cpu",
-            val_fraction=0.0,
-        )
-        config = PretrainConfig(epochs=1, max_len=10, obs_type="both", frame_stack=2, language_cond=True, **tiny)
+        config = tiny_config(epochs=1, max_len=10, obs_type="both", frame_stack=2, language_cond=True, device="cpu",
+                             val_fraction=0.0)
         library = pretrain_library(
             dataset,
             extraction,
@@ -178,9 +168,7 @@ def test_language_conditioned_pipeline_on_robosuite(tmp_path):
         assert library.obs_spec["keys"]["image"]["shape"] == [6, 84, 84]
 
         # fine-tuning on target demos labelled by the saved clustering model
-        ft_config = FinetuneConfig(
-            epochs=1, batch_size=8, progress_bar=False, tensorboard=False, device="cpu", val_fraction=0.0
-        )
+        ft_config = FinetuneConfig(epochs=1, **TINY_TRAINING, device="cpu", val_fraction=0.0)
         tuned = finetune_library(
             tmp_path / "pretrain" / "library", target, ft_config, tmp_path / "finetune", language_embeddings=language[:1]
         )

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 import torch as th
-from _offline_data import TINY, extract, make_dataset
+from _offline_data import TINY, extract, make_dataset, tiny_config
 
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.cluster import Segment, SkillClusterer
@@ -72,7 +72,7 @@ def test_windows_give_every_step_observation_for_closed_loop():
 
 def test_closed_loop_library_pretrains_and_runs_in_wrapper(tmp_path):
     dataset = make_dataset()
-    config = PretrainConfig(epochs=2, decoder="closed_loop", **TINY)
+    config = tiny_config(epochs=2, decoder="closed_loop")
     library = pretrain_library(dataset, extract(dataset), config, tmp_path / "run")
     loaded = SkillLibrary.load(tmp_path / "run" / "library")
     assert loaded.closed_loop and library.stats["pretrain"]["best_epoch"] in (1, 2)
@@ -106,7 +106,7 @@ def test_split_by_trajectory():
 def test_pretrain_library_loads_and_runs_in_wrapper(tmp_path):
     dataset = make_dataset()
     extraction = extract(dataset)
-    config = PretrainConfig(epochs=2, tensorboard=True, **{k: v for k, v in TINY.items() if k != "tensorboard"})
+    config = tiny_config(epochs=2, tensorboard=True)
     library = pretrain_library(dataset, extraction, config, tmp_path / "run", embedder={"name": "action", "kwargs": {}})
     path = tmp_path / "run" / "library"
     loaded = SkillLibrary.load(path)
@@ -133,7 +133,7 @@ def test_pretrain_library_loads_and_runs_in_wrapper(tmp_path):
 
 def test_training_reduces_loss(tmp_path):
     dataset = make_dataset(n_traj=4, length=20)
-    config = PretrainConfig(epochs=25, val_fraction=0.0, lr=3e-3, **TINY)
+    config = tiny_config(epochs=25, val_fraction=0.0, lr=3e-3)
     library = pretrain_library(dataset, extract(dataset), config, tmp_path / "run")
     history = json.loads((tmp_path / "run" / "history.json").read_text())
     assert history[-1]["train/recon"] < 0.5 * history[0]["train/recon"]
@@ -144,7 +144,7 @@ def test_training_reduces_loss(tmp_path):
 def test_best_epoch_on_held_out_open_loop_error_is_kept(tmp_path):
     dataset = make_dataset(n_traj=8, length=20)
     extraction = extract(dataset)
-    config = PretrainConfig(epochs=12, lr=3e-2, val_fraction=0.25, **TINY)
+    config = tiny_config(epochs=12, lr=3e-2, val_fraction=0.25)
     assert config.best_metric == "val/rollout_recon"
     library = pretrain_library(dataset, extraction, config, tmp_path / "run")
     history = json.loads((tmp_path / "run" / "history.json").read_text())
@@ -162,7 +162,7 @@ def test_best_epoch_on_held_out_open_loop_error_is_kept(tmp_path):
 def test_patience_stops_training(tmp_path):
     dataset = make_dataset(n_traj=8, length=20)
     extraction = extract(dataset)
-    config = PretrainConfig(epochs=60, lr=3e-2, val_fraction=0.25, patience=3, **TINY)
+    config = tiny_config(epochs=60, lr=3e-2, val_fraction=0.25, patience=3)
     library = pretrain_library(dataset, extraction, config, tmp_path / "run")
     history = json.loads((tmp_path / "run" / "history.json").read_text())
     best = library.stats["pretrain"]["best_epoch"]
@@ -180,7 +180,7 @@ def test_worker_processes_give_the_same_model(tmp_path):
     dataset = make_dataset(n_traj=4, length=16)
     extraction = extract(dataset)
     libraries = [
-        pretrain_library(dataset, extraction, PretrainConfig(epochs=2, num_workers=workers, **TINY), tmp_path / f"w{workers}")
+        pretrain_library(dataset, extraction, tiny_config(epochs=2, num_workers=workers), tmp_path / f"w{workers}")
         for workers in (0, 2)
     ]
     for key, value in libraries[0].model.state_dict().items():
@@ -190,7 +190,7 @@ def test_worker_processes_give_the_same_model(tmp_path):
 def test_image_and_language_priors(tmp_path):
     dataset = make_dataset(n_traj=3, length=12, images=True, language=True)
     language = np.stack([np.eye(3, dtype=np.float32)[int(t.language[-1])] for t in dataset])
-    config = PretrainConfig(epochs=1, obs_type="both", frame_stack=2, language_cond=True, **TINY)
+    config = tiny_config(epochs=1, obs_type="both", frame_stack=2, language_cond=True)
     pretrain_library(dataset, extract(dataset), config, tmp_path / "run", language_embeddings=language)
     loaded = SkillLibrary.load(tmp_path / "run" / "library")
     assert loaded.obs_spec["type"] == "dict"
@@ -201,7 +201,7 @@ def test_image_and_language_priors(tmp_path):
 def test_resume_after_interruption_loses_no_epoch(tmp_path):
     dataset = make_dataset(n_traj=5, length=20)
     extraction = extract(dataset)
-    config = PretrainConfig(epochs=4, **TINY)
+    config = tiny_config(epochs=4)
     reference = pretrain_library(dataset, extraction, config, tmp_path / "full")
 
     def interrupt(epoch, metrics):
@@ -232,13 +232,13 @@ def test_resume_after_interruption_loses_no_epoch(tmp_path):
 
     # a checkpoint of another configuration is not silently resumed
     with pytest.raises(ValueError, match="fingerprint"):
-        pretrain_library(dataset, extraction, PretrainConfig(epochs=5, **{**TINY, "z_dim": 3}), tmp_path / "cut", resume=True)
+        pretrain_library(dataset, extraction, tiny_config(epochs=5, z_dim=3), tmp_path / "cut", resume=True)
 
 
 def test_keyboard_interrupt_mid_epoch_resumes_from_last_finished_epoch(tmp_path, monkeypatch):
     dataset = make_dataset(n_traj=6, length=24)
     extraction = extract(dataset)
-    config = PretrainConfig(epochs=3, val_fraction=0.0, **{**TINY, "batch_size": 4})
+    config = tiny_config(epochs=3, val_fraction=0.0, batch_size=4)
     reference = pretrain_library(dataset, extraction, config, tmp_path / "full")
     calls = {"n": 0}
     original = SkillWindows.__getitem__
@@ -265,7 +265,7 @@ def test_keyboard_interrupt_mid_epoch_resumes_from_last_finished_epoch(tmp_path,
 def test_bad_input_raises_and_leaves_outputs_intact(tmp_path):
     dataset = make_dataset(n_traj=3, length=12)
     extraction = extract(dataset)
-    config = PretrainConfig(epochs=1, **TINY)
+    config = tiny_config(epochs=1)
     pretrain_library(dataset, extraction, config, tmp_path / "run")
     weights = tmp_path / "run" / "library" / "model.safetensors"
     before = weights.read_bytes()
@@ -284,7 +284,40 @@ def test_bad_input_raises_and_leaves_outputs_intact(tmp_path):
         pretrain_library(short, extraction, config, tmp_path / "run", resume=True)
 
     with pytest.raises(ValueError, match="needs images"):
-        pretrain_library(dataset, extraction, PretrainConfig(obs_type="image", **TINY), tmp_path / "run", resume=True)
+        pretrain_library(dataset, extraction, tiny_config(obs_type="image"), tmp_path / "run", resume=True)
     with pytest.raises(ValueError, match="obs_type"):
         PretrainConfig(obs_type="pixels")
     assert weights.read_bytes() == before
+
+
+# the flat form PretrainConfig had before the architecture was nested: runs, libraries and bench cache keys store it
+FLAT_KEYS_0_1 = {
+    "epochs", "max_steps", "batch_size", "lr", "weight_decay", "max_grad_norm", "val_fraction", "seed",
+    "checkpoint_interval", "keep_checkpoints", "device", "num_workers", "tensorboard", "progress_bar", "log_interval",
+    "best_metric", "patience", "max_len", "z_dim", "hidden_dim", "prior_hidden_dim", "prior_layers",
+    "image_features_dim", "beta", "skill_prior_smoothing", "use_progress", "autoregressive", "decoder_training",
+    "decoder", "squash_args", "obs_type", "frame_stack", "language_cond", "progress_threshold", "z_max",
+}  # fmt: skip
+
+
+def test_architecture_is_defined_once_and_nested_in_the_pretraining_config():
+    import dataclasses
+
+    from sb3_extract.skill_model import SkillArchitecture, SkillModelConfig
+
+    arch = {f.name for f in dataclasses.fields(SkillArchitecture)}
+    assert arch <= {f.name for f in dataclasses.fields(SkillModelConfig)}
+    assert not arch & {f.name for f in dataclasses.fields(PretrainConfig)}  # no second copy of the fields
+    flat = tiny_config(epochs=3, z_dim=3, decoder="closed_loop")
+    tiny_arch = {k: v for k, v in TINY.items() if k in arch}
+    assert flat.model == SkillArchitecture(**{**tiny_arch, "z_dim": 3, "decoder": "closed_loop"})
+    assert flat == PretrainConfig.from_dict({**flat.to_dict()})  # the flat form round-trips
+    assert set(flat.to_dict()) == FLAT_KEYS_0_1  # ... and is the 0.1 form (stored configs, bench cache keys)
+    nested = {k: v for k, v in flat.to_dict().items() if k not in arch}
+    assert PretrainConfig.from_dict({**nested, "model": dataclasses.asdict(flat.model)}) == flat
+    model = flat.model_config(action_dim=2, obs_spec={"type": "vector", "shape": [4]}, n_skills=3)
+    assert model.architecture == flat.model and model.arg_bound == flat.z_max
+    with pytest.raises(ValueError, match="Unknown SkillArchitecture keys"):
+        PretrainConfig.from_dict({"model": {"widht": 3}})
+    with pytest.raises(ValueError, match="z_dim must be >= 1"):
+        PretrainConfig.from_dict({"z_dim": 0})

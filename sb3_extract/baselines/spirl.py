@@ -39,7 +39,8 @@ __all__ = [
 
 #: SPiRL's skill horizon H
 SPIRL_HORIZON = 10
-#: the PretrainConfig fields that make a skill model SPiRL's (10-d latent, H=10, no progress head)
+#: the skill-model fields (:class:`~sb3_extract.skill_model.SkillArchitecture`) that make it SPiRL's (10-d latent,
+#: H=10, no progress head)
 SPIRL_PRETRAIN_KWARGS: dict[str, Any] = {"z_dim": 10, "max_len": SPIRL_HORIZON, "use_progress": False}
 #: PriorSAC arguments of SPiRL's KL-regularised SAC: alpha auto-tuned toward a target divergence of 5 summed over the
 #: 10 latent dims, i.e. 0.5 on PriorSAC's default mean scale (``kl_reduction="mean"``)
@@ -119,12 +120,12 @@ def spirl_pretrain_config(**overrides: Any) -> Any:
     """
     A :class:`~sb3_extract.offline.pretrain.PretrainConfig` with SPiRL's skill model (``SPIRL_PRETRAIN_KWARGS``).
 
-    :param overrides: any other ``PretrainConfig`` field (epochs, widths, seed, ...); the SPiRL fields may be
-        overridden too (e.g. another horizon), at the caller's risk
+    :param overrides: any other ``PretrainConfig`` field in its flat form (epochs, widths, seed, ...; see
+        ``PretrainConfig.from_dict``); the SPiRL fields may be overridden too (e.g. another horizon), at the caller's risk
     """
     from sb3_extract.offline.pretrain import PretrainConfig
 
-    return PretrainConfig(**{**SPIRL_PRETRAIN_KWARGS, **overrides})
+    return PretrainConfig.from_dict({**SPIRL_PRETRAIN_KWARGS, **overrides})
 
 
 def pretrain_spirl_library(
@@ -140,18 +141,18 @@ def pretrain_spirl_library(
 
     :param dataset: the ``TrajectoryDataset`` (the same one EXTRACT uses)
     :param out_dir: pretraining run folder (see :func:`~sb3_extract.offline.pretrain.pretrain_library`)
-    :param config: a ``PretrainConfig`` (default :func:`spirl_pretrain_config`); its ``max_len`` is the horizon
+    :param config: a ``PretrainConfig`` (default :func:`spirl_pretrain_config`); its ``model.max_len`` is the horizon
     :param stride: chunk stride (default: the horizon)
     :param resume: continue an interrupted pretraining run
     :param kwargs: passed to ``pretrain_library`` (``action_low``, ``action_high``, ``embedder``, ...)
     :return: the trained :class:`~sb3_extract.library.SkillLibrary` (``n_skills == 1``)
-    :raises ValueError: if ``config.use_progress`` is True (fixed-length skills have no progress to predict)
+    :raises ValueError: if ``config.model.use_progress`` is True (fixed-length skills have no progress to predict)
     """
     from sb3_extract.offline.pretrain import pretrain_library
 
     config = config if config is not None else spirl_pretrain_config()
-    if config.use_progress:
+    if config.model.use_progress:
         raise ValueError("SPiRL skills have a fixed length: use a PretrainConfig with use_progress=False")
-    extraction = fixed_length_extraction(dataset, horizon=config.max_len, stride=stride)
+    extraction = fixed_length_extraction(dataset, horizon=config.model.max_len, stride=stride)
     kwargs.setdefault("embedder", {"name": "none", "method": "spirl_fixed_length"})
     return pretrain_library(dataset, extraction, config, out_dir=out_dir, resume=resume, **kwargs)

@@ -3,6 +3,8 @@
 Every field of the dataclasses a command uses becomes a flag ``--field-name`` (booleans get ``--x/--no-x``;
 ``None`` is spelled ``none``; dict and list fields take YAML/JSON text such as ``'{checkpoint: r3m.pt}'``).
 Values are resolved as: dataclass default < ``--config file.yaml`` < explicit flags. Unknown YAML keys raise.
+A field whose type is itself a dataclass (``PretrainConfig.model``) is spelled flat: its fields are flags and YAML keys
+at the top level (``--hidden-dim``, ``hidden_dim: 64``); YAML may also nest them under the field's name.
 """
 
 from __future__ import annotations
@@ -88,12 +90,23 @@ def _parser_for(tp: Any, optional: bool, name: str):
     return parse
 
 
-def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
-    """Add one flag per field of the dataclass ``cls`` (default ``SUPPRESS``, so only explicit flags are seen)."""
+def _nested_dataclasses(cls: type) -> dict[str, type]:
+    """Fields of ``cls`` whose type is a dataclass: field name -> that dataclass."""
     hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls) if dataclasses.is_dataclass(hints[f.name])}
+
+
+def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = ()) -> None:
+    """Add one flag per field of the dataclass ``cls`` (default ``SUPPRESS``, so only explicit flags are seen); the
+    fields of a nested dataclass field get flags of their own, in a group of their own."""
+    hints = typing.get_type_hints(cls)
+    nested = _nested_dataclasses(cls)
     group = parser.add_argument_group(cls.__name__)
     for field in dataclasses.fields(cls):
         if field.name in skip:
+            continue
+        if field.name in nested:
+            add_dataclass_arguments(parser, nested[field.name], skip)
             continue
         tp, optional = _unwrap_optional(hints[field.name])
         flag = "--" + field.name.replace("_", "-")
@@ -136,32 +149,71 @@ def load_yaml_config(path: str | Path | None) -> dict[str, Any]:
     return {str(key).replace("-", "_"): value for key, value in data.items()}
 
 
+def _flat_names(cls: type) -> set[str]:
+    """The option names of ``cls``: its fields, with a nested dataclass field's fields in place of that field."""
+    nested = _nested_dataclasses(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.name not in nested}
+    for sub in nested.values():
+        names |= _flat_names(sub)
+    return names
+
+
+def _build(cls: type, given: dict[str, Any]) -> Any:
+    """An instance of ``cls`` from flat option values (a nested dataclass field is built from its own fields)."""
+    nested = _nested_dataclasses(cls)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.name in nested:
+            inner = {k: v for k, v in given.items() if k in _flat_names(nested[f.name])}
+            if inner:
+                values[f.name] = _build(nested[f.name], inner)
+        elif f.name in given:
+            values[f.name] = given[f.name]
+    missing = [
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.name not in values and f.default is _MISSING and f.default_factory is _MISSING  # type: ignore[misc]
+    ]
+    if missing:
+        raise ValueError(f"Missing required option(s) {', '.join('--' + m.replace('_', '-') for m in missing)}")
+    try:
+        return cls(**values)
+    except TypeError as error:
+        raise ValueError(f"Invalid options for {cls.__name__}: {error}") from error
+
+
+def _flatten_nested_yaml(classes: list[type], yaml_values: dict[str, Any]) -> dict[str, Any]:
+    """YAML values with a nested dataclass field's mapping (``model: {hidden_dim: 64}``) spread to the top level."""
+    flat = dict(yaml_values)
+    for cls in classes:
+        for name, sub in _nested_dataclasses(cls).items():
+            if name not in flat:
+                continue
+            inner = flat.pop(name)
+            if not isinstance(inner, dict):
+                raise ValueError(f"Config key {name!r} must be a mapping of {sub.__name__} fields, got {inner!r}")
+            inner = {str(k).replace("-", "_"): v for k, v in inner.items()}
+            unknown = sorted(set(inner) - _flat_names(sub))
+            if unknown:
+                raise ValueError(f"Unknown {name} keys {unknown}; valid keys are {sorted(_flat_names(sub))}")
+            twice = sorted(set(inner) & set(flat))
+            if twice:
+                raise ValueError(f"Config keys {twice} are given both at the top level and under {name!r}")
+            flat.update(inner)
+    return flat
+
+
 def resolve(args: argparse.Namespace, classes: list[type], yaml_values: dict[str, Any]) -> list[Any]:
     """Instances of ``classes`` from defaults, YAML values and explicit flags (in rising priority).
 
     :raises ValueError: on YAML keys that no class has, or on required fields given nowhere
     """
-    known: dict[str, type] = {}
+    yaml_values = _flatten_nested_yaml(classes, yaml_values)
+    known: set[str] = set()
     for cls in classes:
-        for field in dataclasses.fields(cls):
-            known.setdefault(field.name, cls)
-    unknown = sorted(set(yaml_values) - set(known))
+        known |= _flat_names(cls)
+    unknown = sorted(set(yaml_values) - known)
     if unknown:
         raise ValueError(f"Unknown config keys {unknown}; valid keys are {sorted(known)}")
     given = {**yaml_values, **{k: v for k, v in vars(args).items() if k in known}}
-    instances = []
-    for cls in classes:
-        names = {f.name for f in dataclasses.fields(cls)}
-        values = {k: v for k, v in given.items() if k in names}
-        missing = [
-            f.name
-            for f in dataclasses.fields(cls)
-            if f.name not in values and f.default is _MISSING and f.default_factory is _MISSING
-        ]  # type: ignore[misc]
-        if missing:
-            raise ValueError(f"Missing required option(s) {', '.join('--' + m.replace('_', '-') for m in missing)}")
-        try:
-            instances.append(cls(**values))
-        except TypeError as error:
-            raise ValueError(f"Invalid options for {cls.__name__}: {error}") from error
-    return instances
+    return [_build(cls, {k: v for k, v in given.items() if k in _flat_names(cls)}) for cls in classes]

@@ -36,7 +36,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -60,7 +60,7 @@ from sb3_extract.offline.checkpoints import (
     write_json,
 )
 from sb3_extract.offline.segments import SkillWindows, batch_to, check_segments, obs_spec_for, segments_to_array
-from sb3_extract.skill_model import SkillModel, SkillModelConfig
+from sb3_extract.skill_model import SkillArchitecture, SkillModel, SkillModelConfig
 
 logger = logging.getLogger(__name__)
 
@@ -152,40 +152,18 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class PretrainConfig(TrainConfig):
-    """Pretraining settings: optimisation (:class:`TrainConfig`), skill-model architecture and skill execution.
+    """Pretraining settings: optimisation (:class:`TrainConfig`), the skill model's architecture (``model``, a
+    :class:`~sb3_extract.skill_model.SkillArchitecture`) and skill execution.
 
     The defaults are the paper's (kitchen): LSTM width 128, z_dim 5, beta 1e-3, max length 30, batch 128, AdamW 1e-3.
+    :meth:`to_dict` and :meth:`from_dict` use the flat form of the YAML files and flags, the architecture's fields at
+    the top level beside the others (``{"epochs": 10, "hidden_dim": 64}``); :meth:`from_dict` also takes them nested
+    under ``model``. ``PretrainConfig.from_dict({"hidden_dim": 64})`` equals
+    ``PretrainConfig(model=SkillArchitecture(hidden_dim=64))``.
     """
 
-    max_len: int = 30
-    """Maximum skill length (30 kitchen, 40 LIBERO); longer segments give a random window of this length per epoch."""
-    z_dim: int = 5
-    """Dimension of the continuous skill argument z."""
-    hidden_dim: int = 128
-    """Width of the LSTM encoder and decoder."""
-    prior_hidden_dim: int = 128
-    """Width of the prior MLPs."""
-    prior_layers: int = 4
-    """Number of linear layers of each prior MLP."""
-    image_features_dim: int = 128
-    """Output size of the priors' conv encoder (image observations)."""
-    beta: float = 1e-3
-    """Weight of the VAE's KL term."""
-    skill_prior_smoothing: float = 0.1
-    """Label smoothing eps of the skill prior's cross-entropy (targets (1 - eps) one-hot + eps / K): it bounds the
-    prior's logit range by log(1 + K (1 - eps) / eps), 4.3 nats for K = 8, so the policy copied from the prior can
-    still learn (see ``SkillModelConfig.skill_prior_smoothing``). 0 gives the paper's plain cross-entropy."""
-    use_progress: bool = True
-    """Train the progress head (False: fixed-length skills as in SPiRL)."""
-    autoregressive: bool = True
-    """Feed the decoder's previous action back as its next input, as the paper's decoder does."""
-    decoder_training: str = "free_running"
-    """``"free_running"``: the autoregressive decoder is trained on its own previous outputs, exactly as skills are
-    executed (the authors' code); ``"teacher_forcing"``: on the recorded previous actions (0.1's default, which drifts
-    when run open loop: exposure bias)."""
-    decoder: str = "open_loop"
-    """``"open_loop"``: skills decoded from ``(z, d)`` alone and planned when they start (the paper's);
-    ``"closed_loop"``: the decoder also sees the observation at every step (SPiRL's closed-loop variant)."""
+    model: SkillArchitecture = field(default_factory=SkillArchitecture)
+    """Architecture and loss weights of the skill model (its fields are spelled at the top level in YAML and flags)."""
     squash_args: bool = True
     """Decode ``z = z_max tanh(u / z_max)`` of the encoder's sample ``u``, the squashing the RL policy applies, so
     that pretraining and RL share one argument space (False: the raw sample, as 0.1 did)."""
@@ -202,30 +180,43 @@ class PretrainConfig(TrainConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not isinstance(self.model, SkillArchitecture):
+            raise TypeError(f"PretrainConfig.model must be a SkillArchitecture, got {type(self.model).__name__}")
         if self.obs_type not in ("vector", "image", "both"):
             raise ValueError(f"obs_type must be 'vector', 'image' or 'both', got {self.obs_type!r}")
-        if self.max_len < 1 or self.frame_stack < 1:
-            raise ValueError(f"max_len and frame_stack must be >= 1, got {self.max_len} and {self.frame_stack}")
+        if self.frame_stack < 1:
+            raise ValueError(f"frame_stack must be >= 1, got {self.frame_stack}")
         if not 0.0 < self.progress_threshold <= 1.0:
             raise ValueError(f"progress_threshold must be in (0, 1], got {self.progress_threshold}")
 
+    def to_dict(self) -> dict[str, Any]:
+        """The flat form: every field, the architecture's at the top level (as YAML files, flags and runs store it)."""
+        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "model"}
+        return {**dataclasses.asdict(self.model), **data}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Any:
+        """Config from the flat form (see :meth:`to_dict`) or with the architecture nested under ``model``."""
+        data = dict(data)
+        arch_names = {f.name for f in dataclasses.fields(SkillArchitecture)}
+        nested = data.pop("model", None) or {}
+        if isinstance(nested, SkillArchitecture):
+            nested = dataclasses.asdict(nested)
+        if not isinstance(nested, dict):
+            raise ValueError(f"PretrainConfig 'model' must be a mapping of architecture fields, got {nested!r}")
+        arch = {**{k: data.pop(k) for k in list(data) if k in arch_names}, **nested}
+        unknown = sorted(set(arch) - arch_names)
+        if unknown:
+            raise ValueError(f"Unknown SkillArchitecture keys {unknown}; known keys are {sorted(arch_names)}")
+        return super().from_dict({**data, "model": SkillArchitecture(**arch)})
+
     def model_config(self, action_dim: int, obs_spec: ObsSpec, n_skills: int, cond_dim: int = 0) -> SkillModelConfig:
+        """The skill model's full config: the architecture plus the data's sizes and the argument squashing."""
         return SkillModelConfig(
+            **dataclasses.asdict(self.model),
             action_dim=action_dim,
             obs_spec=obs_spec,
             n_skills=n_skills,
-            z_dim=self.z_dim,
-            hidden_dim=self.hidden_dim,
-            prior_hidden_dim=self.prior_hidden_dim,
-            prior_layers=self.prior_layers,
-            image_features_dim=self.image_features_dim,
-            max_len=self.max_len,
-            beta=self.beta,
-            skill_prior_smoothing=self.skill_prior_smoothing,
-            use_progress=self.use_progress,
-            autoregressive=self.autoregressive,
-            decoder_training=self.decoder_training,
-            decoder=self.decoder,
             arg_bound=self.z_max if self.squash_args else None,
             cond_dim=cond_dim,
         )

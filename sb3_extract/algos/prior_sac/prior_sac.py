@@ -90,7 +90,7 @@ def warn_if_prior_saturated(logits: th.Tensor, max_range: float = 20.0) -> bool:
         f"{max_range:g} nats (median {float(spread.median()):.0f}). The skill policy starts as a copy of the prior "
         "and a saturated softmax passes no gradient, so PriorSAC cannot learn to choose other skills than the "
         "prior's. Pretrain the library with label smoothing on the skill prior "
-        "(PretrainConfig(skill_prior_smoothing=0.1), the default).",
+        "(skill_prior_smoothing=0.1 in the pretraining config, the default).",
         stacklevel=2,
     )
     return True
