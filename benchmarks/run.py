@@ -2,7 +2,9 @@
 """Kitchen benchmark: EXTRACT vs SPiRL vs flat SAC vs BC+SAC on the same scripted dataset, measured in env steps.
 
 ``extract_cl`` and ``spirl_cl`` are their closed-loop variants: the same settings with a decoder that sees the state
-at every step (``pretrain.decoder: closed_loop``), unless the config gives them sections of their own.
+at every step (``pretrain.decoder: closed_loop``), unless the config gives them sections of their own. ``oracle``
+is the ceiling: the scripted expert on the target task from the env's start (one row at 0 env steps, 20 episodes
+without and 20 with the dataset's action noise). ``sac`` and ``oracle`` need no dataset: alone, they build none.
 
 Run a sweep (method x seed), evaluating every ``--eval-every`` environment steps::
 
@@ -52,7 +54,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # `python benchmarks/run.py` from a checkout without an install
     sys.path.insert(0, str(REPO))
 
-METHODS = ("extract", "spirl", "sac", "bc_sac", "extract_cl", "spirl_cl")
+METHODS = ("extract", "spirl", "sac", "bc_sac", "extract_cl", "spirl_cl", "oracle")
 SKILL_METHODS = ("extract", "spirl", "extract_cl", "spirl_cl")
 #: closed-loop variants: the base method's section with a closed-loop decoder (a section of their own overrides it)
 CLOSED_LOOP = {"extract_cl": "extract", "spirl_cl": "spirl"}
@@ -351,12 +353,59 @@ def save_checkpoint(run_dir: Path, model: Any, state: dict[str, Any], milestone:
     return state
 
 
+ORACLE_EPISODES = 20  # the expert is cheap to run: more episodes than the learners get
+
+
+def evaluate_oracle(config: dict[str, Any], seed: int) -> dict[str, float]:
+    """The ceiling: the scripted expert on the target task from the env's own start, as the learners see it.
+
+    "Deterministic" is the expert without action noise, "stochastic" with the dataset's noise (0.03); both randomise
+    their plans as the dataset does. Episodes use seeds ``10_000 + 100 * seed + i``.
+    """
+    import gymnasium as gym
+
+    import sb3_extract
+    from sb3_extract.envs.experts import run_expert
+    from sb3_extract.envs.kitchen import TARGET_TASKS
+
+    steps = int(config["env"]["max_episode_steps"])
+    env = gym.make(sb3_extract.KITCHEN_TARGET_ENV_ID, max_episode_steps=steps)
+    result = {}
+    try:
+        for name, noise in (("det", 0.0), ("sto", 0.03)):
+            returns = [run_expert(env, TARGET_TASKS, seed=10_000 + 100 * seed + i, max_steps=steps, perturb=False,
+                                  action_noise=noise)["return"] for i in range(ORACLE_EPISODES)]
+            result[name], result[name + "_std"] = float(np.mean(returns)), float(np.std(returns))
+    finally:
+        env.close()
+    return result
+
+
+def run_oracle(task: dict[str, Any]) -> str:
+    """The oracle's one row (``env_steps`` 0: it does not learn)."""
+    method, seed, csv_path = task["method"], int(task["seed"]), Path(task["csv"])
+    if 0 in finished(csv_path, method, seed):
+        return f"[oracle seed {seed}] already in {csv_path}: skipped"
+    start = time.perf_counter()
+    scores = evaluate_oracle(task["config"], seed)
+    append_row(csv_path, {
+        "method": method, "seed": seed, "env_steps": 0, "return": f"{scores['det']:.4f}",
+        "return_stochastic": f"{scores['sto']:.4f}", "return_std": f"{scores['det_std']:.4f}",
+        "return_stochastic_std": f"{scores['sto_std']:.4f}", "actual_env_steps": 0, "train_wall_s": "0.0",
+        "train_env_steps_per_s": "nan", "eval_wall_s": f"{time.perf_counter() - start:.1f}",
+        "config": short_hash([method, task["config"]["env"], ORACLE_EPISODES]),
+    })
+    return f"[oracle seed {seed}] return {scores['det']:.2f} (no noise) {scores['sto']:.2f} (noise 0.03)"
+
+
 def run_one(task: dict[str, Any]) -> str:
     """Train and evaluate one ``(method, seed)`` up to its budget, resuming from its checkpoint; returns a summary."""
     import torch as th
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     th.set_num_threads(1)
+    if task["method"] == "oracle":
+        return run_oracle(task)
     method, seed, config = task["method"], int(task["seed"]), task["config"]
     csv_path, run_dir = Path(task["csv"]), Path(task["run_dir"])
     points = milestones(int(task["budget"]), int(task["eval_every"]))
@@ -483,6 +532,12 @@ def report_table(rows: list[dict[str, str]], column: str) -> list[str]:
     for method in _ordered(curves):
         curve = curves[method]
         seeds = sorted({int(r["seed"]) for r in rows if r["method"] == method})
+        if method == "oracle":  # the ceiling: the same value at every budget, it does not learn
+            values = curve[0]
+            cells = [method, str(len(seeds)), "-", *[f"{np.mean(values):.2f} +- {np.std(values):.2f}"] * len(REPORT_STEPS),
+                     *["-"] * (len(REPORT_RETURNS) + 2)]
+            lines.append("| " + " | ".join(cells) + " |")
+            continue
         top = max(curve)
         cells = [method, str(len(seeds)), _fmt_steps(top)]
         for step in REPORT_STEPS:
@@ -519,6 +574,9 @@ def write_report(out: Path) -> tuple[Path, Path]:
     for ax, (column, title) in zip(axes, panels, strict=True):
         curves = _curves(rows, column)
         for method in _ordered(curves):
+            if method == "oracle":
+                ax.axhline(float(np.mean(curves[method][0])), color="k", ls="--", lw=1, label="oracle (scripted expert)")
+                continue
             steps = np.array(sorted(curves[method]))
             mean = np.array([np.mean(curves[method][s]) for s in steps])
             std = np.array([np.std(curves[method][s]) for s in steps])
@@ -572,8 +630,9 @@ def sweep(args: argparse.Namespace) -> int:
         (cache / ".gitignore").write_text("# built by benchmarks/run.py\n*\n")
     deadline = time.time() + 60 * args.time_limit_min if args.time_limit_min else 0.0
 
-    # shared artifacts first, once, in this process
-    dataset_path = prepare_dataset(cache, config, args.dataset)
+    # shared artifacts first, once, in this process (flat SAC and the oracle need no data)
+    needs_data = any(m in SKILL_METHODS or m == "bc_sac" for m in methods)
+    dataset_path = prepare_dataset(cache, config, args.dataset) if needs_data else Path("")
     libraries: dict[str, str] = {}
     for method in methods:
         base = CLOSED_LOOP.get(method, method)
@@ -583,9 +642,10 @@ def sweep(args: argparse.Namespace) -> int:
             libraries[method] = str(build_spirl_library(cache, dataset_path, config, method))
 
     # seed-major order: with two jobs, every method's seed 0 comes before any seed 1
-    tasks = [{"method": m, "seed": s, "budget": budgets[m], "eval_every": args.eval_every,
+    tasks = [{"method": m, "seed": s, "budget": 0 if m == "oracle" else budgets[m], "eval_every": args.eval_every,
               "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{TASK}.csv"),
-              "run_dir": str(cache / "runs" / m / f"seed{s}"), "dataset": str(dataset_path),
+              "run_dir": str(cache / "runs" / m / f"seed{s}"),
+              "dataset": str(dataset_path) if m in SKILL_METHODS or m == "bc_sac" else "",
               "library": libraries.get(m), "deadline": deadline} for s in seeds for m in methods]
     failures = 0
     if args.jobs <= 1:

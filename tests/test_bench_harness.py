@@ -257,6 +257,35 @@ def test_report_table_by_hand(tmp_path):
     assert sac[6:9] == ["> 100k", "> 100k", "> 100k"] and sac[-1] == "40"
 
 
+def test_sac_and_the_oracle_need_no_dataset(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY_CONFIG)
+    out = tmp_path / "results"
+    log = _run("--methods", "sac,oracle", "--env-steps", "40", "--seeds", "0", "--eval-every", "40", "--eval-episodes",
+               "1", "--jobs", "1", "--out", str(out), "--config", str(config))
+    assert not list((out / "cache").glob("dataset_*"))  # nothing generated
+    rows = _rows(out / "kitchen.csv")
+    oracle = [r for r in rows if r["method"] == "oracle"]
+    assert [int(r["env_steps"]) for r in oracle] == [0]  # one row: it does not learn
+    assert 0.0 <= float(oracle[0]["return"]) <= 4.0 and float(oracle[0]["eval_wall_s"]) > 0
+    assert [int(r["env_steps"]) for r in rows if r["method"] == "sac"] == [0, 40]
+    assert "[oracle seed 0] return" in log
+    assert "[oracle seed 0] already in" in _run("--methods", "oracle", "--seeds", "0", "--jobs", "1", "--out", str(out),
+                                                "--config", str(config))
+
+
+def test_oracle_is_a_ceiling_line_in_the_report(tmp_path):
+    path = tmp_path / "kitchen.csv"
+    _write(path, [("oracle", 0, 0, 3.5, 0), ("oracle", 1, 0, 3.9, 0), ("sac", 0, 0, 0.0, 0), ("sac", 0, 100_000, 0.0, 50)])
+    lines = harness.report_table(harness.read_rows(path), "return")
+    cells = [c.strip() for c in next(line for line in lines if line.startswith("| oracle")).strip("|").split("|")]
+    assert cells[:3] == ["oracle", "2", "-"]
+    assert cells[3:6] == ["3.70 +- 0.20"] * 3  # the same ceiling at every budget
+    assert set(cells[6:]) == {"-"}
+    harness.write_report(tmp_path)
+    assert "| oracle | 2 |" in (tmp_path / "kitchen.md").read_text()
+
+
 def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):
     path = tmp_path / "kitchen.csv"
     _write(path, [("sac", 0, 0, 0.0, 0)])
