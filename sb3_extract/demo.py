@@ -138,22 +138,12 @@ def _make_env(library_path: str, gamma: float, monitor_dir: str | None, n_envs: 
     )
 
 
-def evaluate(model: Any, env: Any, episodes: int) -> dict[str, float]:
-    """Mean and std of the (undiscounted) episode return, and the success rate, over ``episodes`` episodes."""
-    from stable_baselines3.common.evaluation import evaluate_policy
-
-    returns, _ = evaluate_policy(model, env, n_eval_episodes=episodes, deterministic=False, return_episode_rewards=True,
-                                 warn=False)
-    returns_arr = np.asarray(returns, dtype=np.float64)
-    return {"mean": float(returns_arr.mean()), "std": float(returns_arr.std()), "max": float(returns_arr.max()),
-            "episodes": episodes}
-
-
 def rl_stage(out: Path, library: Any, config: DemoConfig, console: Any) -> dict[str, Any]:
     """Train PriorSAC on the target task in ``out/rl`` (resuming from its last checkpoint) and evaluate it."""
     from stable_baselines3.common.callbacks import CheckpointCallback
 
     from sb3_extract.algos import PriorSAC
+    from sb3_extract.evaluation import evaluate_returns
 
     folder = out / "rl"
     folder.mkdir(parents=True, exist_ok=True)
@@ -166,7 +156,7 @@ def rl_stage(out: Path, library: Any, config: DemoConfig, console: Any) -> dict[
         console.print(f"reusing trained model {final}")
         model = PriorSAC.load(final, env=eval_env, device="cpu")
         summary = json.loads((folder / "evaluation.json").read_text()) if (folder / "evaluation.json").exists() else {}
-        summary["after"] = summary.get("after") or evaluate(model, eval_env, config.eval_episodes)
+        summary["after"] = summary.get("after") or evaluate_returns(model, eval_env, config.eval_episodes)
         return summary
 
     train_env = _make_env(library_path, gamma, str(folder / "monitor"), config.n_envs, config.seed)
@@ -186,7 +176,7 @@ def rl_stage(out: Path, library: Any, config: DemoConfig, console: Any) -> dict[
                          tensorboard_log=str(folder / "tensorboard"), verbose=0)
     if before is None:
         console.print("evaluating the untrained prior policy")
-        before = evaluate(model, eval_env, config.eval_episodes)
+        before = evaluate_returns(model, eval_env, config.eval_episodes)
         (folder / "evaluation.json").write_text(json.dumps({"before": before}, indent=2))
     remaining = config.rl_env_steps - model.num_timesteps
     # a checkpoint about every 10% of training (in decisions: callbacks are called once per decision)
@@ -197,7 +187,7 @@ def rl_stage(out: Path, library: Any, config: DemoConfig, console: Any) -> dict[
                     tb_log_name="PriorSAC")
     model.save(folder / "prior_sac.tmp.zip")
     os.replace(folder / "prior_sac.tmp.zip", final)
-    after = evaluate(model, eval_env, config.eval_episodes)
+    after = evaluate_returns(model, eval_env, config.eval_episodes)
     summary = {"before": before, "after": after, "env_steps": int(model.num_timesteps)}
     (folder / "evaluation.json").write_text(json.dumps(summary, indent=2))
     train_env.close()

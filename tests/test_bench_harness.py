@@ -39,7 +39,12 @@ def _load_script(name: str):
     return module
 
 
-harness = _load_script("run.py")
+_load_script("run.py")  # the command line; it puts benchmarks/ on sys.path for the harness package beside it
+from harness.config import load_config, milestones, parse_budgets  # noqa: E402
+from harness.evaluation import run_one  # noqa: E402
+from harness.report import report_table, write_report  # noqa: E402
+from harness.results import append_row, finished, read_rows  # noqa: E402
+from harness.sweep import prepare_dataset  # noqa: E402
 
 
 def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
@@ -86,11 +91,11 @@ def test_skill_plan_covers_every_step_in_windows():
 def test_closed_loop_variants_derive_from_their_base_section(tmp_path):
     config = tmp_path / "tiny.yaml"
     config.write_text(TINY_CONFIG)
-    loaded = harness.load_config(config)
+    loaded = load_config(config)
     assert loaded["extract_cl"]["pretrain"] == {**loaded["extract"]["pretrain"], "decoder": "closed_loop"}
     assert loaded["spirl_cl"]["algo"] == loaded["spirl"]["algo"] and "decoder" not in loaded["spirl"]["pretrain"]
     config.write_text(TINY_CONFIG + "spirl_cl:\n  horizon: 5\n")
-    assert harness.load_config(config)["spirl_cl"] == {"horizon": 5}  # a section of its own replaces the default
+    assert load_config(config)["spirl_cl"] == {"horizon": 5}  # a section of its own replaces the default
 
 
 def _run(*args: str) -> str:
@@ -151,7 +156,7 @@ def test_sweep_report_and_resume(tmp_path):
     assert [int(r["env_steps"]) for r in sac] == [0, 40, 80, 120]
     assert float(sac[-1]["train_wall_s"]) >= float(sac[-2]["train_wall_s"])  # cumulative over the two sessions
 
-    harness.write_report(out)  # in process (`run.py report` is the same call): saves one interpreter start
+    write_report(out)  # in process (`run.py report` is the same call): saves one interpreter start
     assert (out / "kitchen.png").stat().st_size > 10_000
     table = (out / "kitchen.md").read_text()
     for method in ("extract", "spirl", "sac", "bc_sac"):
@@ -220,20 +225,20 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     monkeypatch.setattr(kitchen_data, "load_kitchen_dataset", lambda path: None)
     config = {"dataset": {"episodes": 3, "seed": 0, "workers": 1, "max_steps": 60}}
     (tmp_path / "dataset_e3_s0").mkdir()  # a stale cache under the old key
-    first = harness.prepare_dataset(tmp_path, config, None)
+    first = prepare_dataset(tmp_path, config, None)
     assert made == [first] and first.name.startswith("dataset_e3_s0_g")
-    assert harness.prepare_dataset(tmp_path, config, None) == first and len(made) == 1  # same generator: reused
+    assert prepare_dataset(tmp_path, config, None) == first and len(made) == 1  # same generator: reused
     monkeypatch.setattr(kitchen_data, "GENERATOR_VERSION", kitchen_data.GENERATOR_VERSION + 1)
-    second = harness.prepare_dataset(tmp_path, config, None)
+    second = prepare_dataset(tmp_path, config, None)
     assert second != first and made == [first, second]
     monkeypatch.setattr(kitchen_data, "generator_source_hash", lambda: "0" * 12)  # an edited expert
-    third = harness.prepare_dataset(tmp_path, config, None)
+    third = prepare_dataset(tmp_path, config, None)
     assert third not in (first, second) and len(made) == 3
 
 
 def _write(path: Path, rows: list[tuple]) -> None:
     for method, seed, steps, ret, wall in rows:
-        harness.append_row(path, {"method": method, "seed": seed, "env_steps": steps, "return": ret,
+        append_row(path, {"method": method, "seed": seed, "env_steps": steps, "return": ret,
                                   "return_stochastic": ret, "return_std": 0, "return_stochastic_std": 0,
                                   "actual_env_steps": steps, "train_wall_s": wall, "train_env_steps_per_s": 0,
                                   "eval_wall_s": 0, "config": "x"})
@@ -246,7 +251,7 @@ def test_report_table_by_hand(tmp_path):
                   ("extract", 0, 100_000, 1.0, 500), ("extract", 1, 100_000, 2.0, 500),
                   ("extract", 0, 300_000, 3.0, 1500), ("extract", 1, 300_000, 3.0, 1500),
                   ("sac", 0, 0, 0.0, 0), ("sac", 0, 100_000, 0.0, 2500)])
-    lines = harness.report_table(harness.read_rows(path), "return")
+    lines = report_table(read_rows(path), "return")
     extract = next(line for line in lines if line.startswith("| extract"))
     cells = [c.strip() for c in extract.strip("|").split("|")]
     assert cells[:3] == ["extract", "2", "300k"]
@@ -277,12 +282,12 @@ def test_sac_and_the_oracle_need_no_dataset(tmp_path):
 def test_oracle_is_a_ceiling_line_in_the_report(tmp_path):
     path = tmp_path / "kitchen.csv"
     _write(path, [("oracle", 0, 0, 3.5, 0), ("oracle", 1, 0, 3.9, 0), ("sac", 0, 0, 0.0, 0), ("sac", 0, 100_000, 0.0, 50)])
-    lines = harness.report_table(harness.read_rows(path), "return")
+    lines = report_table(read_rows(path), "return")
     cells = [c.strip() for c in next(line for line in lines if line.startswith("| oracle")).strip("|").split("|")]
     assert cells[:3] == ["oracle", "2", "-"]
     assert cells[3:6] == ["3.70 +- 0.20"] * 3  # the same ceiling at every budget
     assert set(cells[6:]) == {"-"}
-    harness.write_report(tmp_path)
+    write_report(tmp_path)
     assert "| oracle | 2 |" in (tmp_path / "kitchen.md").read_text()
 
 
@@ -292,26 +297,26 @@ def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):
     with open(path, "a") as handle:
         handle.write("sac,0,100")  # a crash in the middle of a row
     _write(path, [("sac", 0, 200, 1.0, 10)])
-    assert harness.finished(path, "sac", 0) == {0, 200}
+    assert finished(path, "sac", 0) == {0, 200}
     foreign = tmp_path / "other.csv"
     foreign.write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="not a results file"):
-        harness.read_rows(foreign)
+        read_rows(foreign)
 
 
 def test_arguments_are_checked(tmp_path):
-    assert harness.milestones(250, 100) == [0, 100, 200, 250]
-    assert harness.parse_budgets(300, ["sac=100"], ["extract", "sac"]) == {"extract": 300, "sac": 100}
+    assert milestones(250, 100) == [0, 100, 200, 250]
+    assert parse_budgets(300, ["sac=100"], ["extract", "sac"]) == {"extract": 300, "sac": 100}
     with pytest.raises(ValueError, match="METHOD=ENV_STEPS"):
-        harness.parse_budgets(300, ["ppo=1"], ["sac"])
+        parse_budgets(300, ["ppo=1"], ["sac"])
     bad = tmp_path / "bad.yaml"
     bad.write_text("sac: {algo: {}, typo: 1}\n")
     with pytest.raises(ValueError, match="unknown keys \\['typo'\\] in section 'sac'"):
-        harness.load_config(bad)
+        load_config(bad)
     with pytest.raises(FileNotFoundError, match="No benchmark config"):
-        harness.load_config(tmp_path / "missing.yaml")
+        load_config(tmp_path / "missing.yaml")
     with pytest.raises(FileNotFoundError, match="No results"):
-        harness.write_report(tmp_path)
+        write_report(tmp_path)
 
 
 def test_a_run_in_progress_is_not_started_twice(tmp_path):
@@ -323,5 +328,5 @@ def test_a_run_in_progress_is_not_started_twice(tmp_path):
             "run_dir": str(run_dir), "budget": 100, "eval_every": 50, "dataset": "d", "library": None}
     with open(run_dir / ".lock", "w") as held:
         fcntl.flock(held, fcntl.LOCK_EX)
-        assert harness.run_one(task).endswith("is running in another process: skipped here")
+        assert run_one(task).endswith("is running in another process: skipped here")
     assert not (tmp_path / "kitchen.csv").exists() and not (run_dir / "state.json").exists()

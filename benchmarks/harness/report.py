@@ -1,0 +1,117 @@
+"""The report of a sweep: ``<out>/kitchen.png`` (mean +- std over seeds vs env steps, deterministic and stochastic
+panels) and ``<out>/kitchen.md`` (returns at 100k/300k/1M env steps, env steps to reach returns 1, 2, 3, training
+wall-clock and env steps/s), both from the results CSV."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harness.config import METHODS, REPORT_RETURNS, REPORT_STEPS, TASK
+from harness.results import read_rows
+
+
+def _curves(rows: list[dict[str, str]], column: str) -> dict[str, dict[int, list[float]]]:
+    curves: dict[str, dict[int, list[float]]] = {}
+    for row in rows:
+        curves.setdefault(row["method"], {}).setdefault(int(row["env_steps"]), []).append(float(row[column]))
+    return curves
+
+
+def _ordered(methods: Any) -> list[str]:
+    return [m for m in METHODS if m in methods] + sorted(m for m in methods if m not in METHODS)
+
+
+def _fmt_steps(steps: float) -> str:
+    if steps < 1000:
+        return str(int(steps))
+    return f"{steps / 1000:g}k" if steps < 1_000_000 else f"{steps / 1e6:g}M"
+
+
+def report_table(rows: list[dict[str, str]], column: str) -> list[str]:
+    """Markdown rows: returns at ``REPORT_STEPS``, env steps to reach ``REPORT_RETURNS`` (seed means), speed."""
+    curves = _curves(rows, column)
+    head = (["method", "seeds", "env steps run"] + [f"return @ {_fmt_steps(s)}" for s in REPORT_STEPS]
+            + [f"steps to return {r:g}" for r in REPORT_RETURNS] + ["train s / 100k steps", "train env steps/s"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for method in _ordered(curves):
+        curve = curves[method]
+        seeds = sorted({int(r["seed"]) for r in rows if r["method"] == method})
+        if method == "oracle":  # the ceiling: the same value at every budget, it does not learn
+            values = curve[0]
+            cells = [method, str(len(seeds)), "-", *[f"{np.mean(values):.2f} +- {np.std(values):.2f}"] * len(REPORT_STEPS),
+                     *["-"] * (len(REPORT_RETURNS) + 2)]
+            lines.append("| " + " | ".join(cells) + " |")
+            continue
+        top = max(curve)
+        cells = [method, str(len(seeds)), _fmt_steps(top)]
+        for step in REPORT_STEPS:
+            values = curve.get(step)
+            cells.append(f"{np.mean(values):.2f} +- {np.std(values):.2f} (n={len(values)})" if values else "not run")
+        for target in REPORT_RETURNS:
+            hit = [s for s in sorted(curve) if np.mean(curve[s]) >= target]
+            cells.append(_fmt_steps(hit[0]) if hit else f"> {_fmt_steps(top)}")
+        last = {}
+        for row in rows:  # the last evaluation of each seed carries its cumulative training time
+            if row["method"] == method and int(row["env_steps"]) >= last.get(int(row["seed"]), (-1, None))[0]:
+                last[int(row["seed"])] = (int(row["env_steps"]), row)
+        speeds = [int(r["actual_env_steps"]) / float(r["train_wall_s"])
+                  for _, r in last.values() if float(r["train_wall_s"]) > 0]
+        cells.append(f"{1e5 / np.mean(speeds):.0f}" if speeds else "-")
+        cells.append(f"{np.mean(speeds):.0f}" if speeds else "-")
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_report(out: Path) -> tuple[Path, Path]:
+    """Plot and markdown table of ``<out>/kitchen.csv`` (each written to a temporary name, then renamed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    csv_path = out / f"{TASK}.csv"
+    rows = read_rows(csv_path)
+    if not rows:
+        raise FileNotFoundError(f"No results in {csv_path}: run the sweep first (python benchmarks/run.py --methods ...)")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    panels = (("return", "deterministic policy"), ("return_stochastic", "stochastic policy"))
+    for ax, (column, title) in zip(axes, panels, strict=True):
+        curves = _curves(rows, column)
+        for method in _ordered(curves):
+            if method == "oracle":
+                ax.axhline(float(np.mean(curves[method][0])), color="k", ls="--", lw=1, label="oracle (scripted expert)")
+                continue
+            steps = np.array(sorted(curves[method]))
+            mean = np.array([np.mean(curves[method][s]) for s in steps])
+            std = np.array([np.std(curves[method][s]) for s in steps])
+            n = len({int(r["seed"]) for r in rows if r["method"] == method})
+            ax.plot(steps, mean, label=f"{method} ({n} seed{'s' if n > 1 else ''})")
+            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        ax.set_title(f"Kitchen MKBL, {title}")
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+        ax.legend()
+    axes[0].set_ylim(-0.1, 4.1)
+    axes[0].set_ylabel("return (subtasks done, max 4): mean +- std over seeds")
+    fig.tight_layout()
+    png = out / f"{TASK}.png"
+    tmp_png = out / f".{TASK}.png.tmp"
+    fig.savefig(tmp_png, format="png", dpi=110)
+    plt.close(fig)
+    os.replace(tmp_png, png)
+
+    lines = ["# Kitchen benchmark (microwave, kettle, bottom burner, light switch)", "",
+             f"From `{csv_path.name}` ({len(rows)} evaluations). `return`: mean over seeds of each seed's mean "
+             "undiscounted return; steps to a return: first evaluation whose seed-mean reaches it ('> N': not "
+             "within the N env steps run, a lower bound). Training time excludes evaluations and offline stages.", "",
+             "## Deterministic policy", "", *report_table(rows, "return"), "",
+             "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({TASK}.png)", ""]
+    md = out / f"{TASK}.md"
+    tmp_md = out / f".{TASK}.md.tmp"
+    tmp_md.write_text("\n".join(lines))
+    os.replace(tmp_md, md)
+    return png, md

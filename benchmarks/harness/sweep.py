@@ -1,0 +1,168 @@
+"""The sweep: the shared offline stages (dataset, extraction, EXTRACT and SPiRL libraries), built once in the parent
+process and cached under ``<out>/cache``, then every ``(method, seed)`` run of :mod:`harness.evaluation`, in
+``--jobs`` processes."""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harness.config import CLOSED_LOOP, METHODS, SKILL_METHODS, TASK, load_config, parse_budgets, short_hash
+from harness.evaluation import run_one
+
+
+# ---------------------------------------------------------------------------------------------------- shared stages
+def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None) -> Path:
+    """The dataset folder: ``--dataset`` if given, else a scripted dataset generated once under the cache."""
+    from sb3_extract.envs import kitchen_data
+
+    if dataset_arg:
+        path = Path(dataset_arg)
+        kitchen_data.load_kitchen_dataset(path)  # FileNotFoundError / ValueError naming the problem
+        return path
+    spec = config["dataset"]
+    # the generator's version and settings are in the key: a changed expert never reuses data made by an older one
+    generator = kitchen_data.generator_config(max_steps=int(spec["max_steps"]))
+    path = cache / f"dataset_e{spec['episodes']}_s{spec['seed']}_g{short_hash(generator)}"
+    if path.exists():
+        kitchen_data.load_kitchen_dataset(path)
+        return path
+    print(f"generating {spec['episodes']} scripted kitchen episodes into {path}", flush=True)
+    kitchen_data.generate_kitchen_dataset(path, episodes=int(spec["episodes"]), seed=int(spec["seed"]),
+                                          workers=int(spec["workers"]), max_steps=int(spec["max_steps"]))
+    return path
+
+
+def _pretrain_config(section: dict[str, Any]) -> Any:
+    from sb3_extract.offline.pretrain import PretrainConfig
+
+    # quiet by default: the harness prints its own progress
+    return PretrainConfig.from_dict({"progress_bar": False, "tensorboard": False, **section.get("pretrain", {})})
+
+
+def _finish_library(run_dir: Path, library: Any) -> Path:
+    final = run_dir / "final_library"
+    library.save(final)
+    return final
+
+
+def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
+    """EXTRACT (or ``extract_cl``): embed, cluster, segment (cached extraction), then pretrain the K-skill library
+    (cached)."""
+    from sb3_extract.offline.cluster import ClusterConfig, extract_skills
+    from sb3_extract.offline.datasets import load_minari
+    from sb3_extract.offline.embed import embed_dataset, make_embedder
+    from sb3_extract.offline.extraction_io import load_extraction, save_extraction
+    from sb3_extract.offline.pretrain import pretrain_library
+
+    section = config[method]
+    embedder_name = section.get("embedder", "state")
+    cluster = ClusterConfig.from_dict(section.get("cluster", {}))
+    pretrain = _pretrain_config(section)
+    key = short_hash([str(dataset_path.resolve()), embedder_name, cluster.to_dict()])
+    run_dir = cache / f"library_{method}_{short_hash([key, pretrain.to_dict()])}"
+    if (run_dir / "final_library").exists():
+        return run_dir / "final_library"
+    dataset = load_minari(dataset_path)
+    folder = cache / f"extraction_{key}"
+    if (folder / "extraction.json").exists():
+        extraction = load_extraction(folder)[0]
+    else:
+        print(f"extracting skills ({embedder_name} embeddings, K={cluster.n_skills}) into {folder}", flush=True)
+        embeddings = embed_dataset(dataset, make_embedder(embedder_name), cache_dir=cache / "embeddings", progress=False)
+        extraction = extract_skills(embeddings, cluster)
+        save_extraction(extraction, folder, {"dataset": str(dataset_path), "embedder": {"name": embedder_name}})
+    print(f"pretraining the {method} library in {run_dir}", flush=True)
+    resume = run_dir.exists() and any((run_dir / "checkpoints").glob("*.pt"))
+    library = pretrain_library(dataset, extraction, pretrain, out_dir=run_dir, resume=resume,
+                               embedder={"name": embedder_name}, action_low=-np.ones(9), action_high=np.ones(9))
+    return _finish_library(run_dir, library)
+
+
+def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "spirl") -> Path:
+    """SPiRL (or ``spirl_cl``): fixed-length one-skill segments, same pretraining loop and networks (cached)."""
+    from sb3_extract.baselines.spirl import SPIRL_HORIZON, pretrain_spirl_library
+    from sb3_extract.offline.datasets import load_minari
+
+    section = config[method]
+    horizon = int(section.get("horizon", SPIRL_HORIZON))
+    pretrain = _pretrain_config({"pretrain": {"z_dim": 10, "max_len": horizon, "use_progress": False,
+                                              **section.get("pretrain", {})}})
+    if pretrain.model.max_len != horizon:
+        raise ValueError(f"spirl.pretrain.max_len ({pretrain.model.max_len}) must equal spirl.horizon ({horizon})")
+    # one skill: the skill prior's loss is identically 0, so its settings are not part of the library's identity
+    key = {k: v for k, v in pretrain.to_dict().items() if k != "skill_prior_smoothing"}
+    run_dir = cache / f"library_{method}_{short_hash([str(dataset_path.resolve()), horizon, key])}"
+    if (run_dir / "final_library").exists():
+        return run_dir / "final_library"
+    print(f"pretraining the {method} library (H={horizon}) in {run_dir}", flush=True)
+    dataset = load_minari(dataset_path)
+    resume = run_dir.exists() and any((run_dir / "checkpoints").glob("*.pt"))
+    library = pretrain_spirl_library(dataset, run_dir, pretrain, resume=resume,
+                                     action_low=-np.ones(9), action_high=np.ones(9))
+    return _finish_library(run_dir, library)
+
+
+# ---------------------------------------------------------------------------------------------------- the sweep
+def sweep(args: argparse.Namespace) -> int:
+    """Build the shared artifacts, then run every ``(method, seed)`` of ``args`` (``run.py``'s flags); exit status."""
+    methods = [m for m in args.methods.split(",") if m]
+    bad = [m for m in methods if m not in METHODS]
+    if bad or not methods:
+        raise ValueError(f"--methods takes a comma-separated subset of {METHODS}, got {args.methods!r}")
+    seeds = [int(s) for s in args.seeds.split(",") if s != ""]
+    if args.eval_every <= 0 or args.eval_episodes <= 0:
+        raise ValueError("--eval-every and --eval-episodes must be positive")
+    budgets = parse_budgets(args.env_steps, args.budget, methods)
+    config = load_config(args.config)
+    import torch as th
+
+    th.set_num_threads(1)  # one core per process (the offline stages run here, the runs in --jobs workers)
+    out = Path(args.out)
+    cache = out / "cache"
+    cache.mkdir(parents=True, exist_ok=True)
+    if not (cache / ".gitignore").exists():  # datasets, libraries and checkpoints are large: keep them out of git
+        (cache / ".gitignore").write_text("# built by benchmarks/run.py\n*\n")
+    deadline = time.time() + 60 * args.time_limit_min if args.time_limit_min else 0.0
+
+    # shared artifacts first, once, in this process (flat SAC and the oracle need no data)
+    needs_data = any(m in SKILL_METHODS or m == "bc_sac" for m in methods)
+    dataset_path = prepare_dataset(cache, config, args.dataset) if needs_data else Path("")
+    libraries: dict[str, str] = {}
+    for method in methods:
+        base = CLOSED_LOOP.get(method, method)
+        if base == "extract":
+            libraries[method] = str(build_extract_library(cache, dataset_path, config, method))
+        elif base == "spirl":
+            libraries[method] = str(build_spirl_library(cache, dataset_path, config, method))
+
+    # seed-major order: with two jobs, every method's seed 0 comes before any seed 1
+    tasks = [{"method": m, "seed": s, "budget": 0 if m == "oracle" else budgets[m], "eval_every": args.eval_every,
+              "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{TASK}.csv"),
+              "run_dir": str(cache / "runs" / m / f"seed{s}"),
+              "dataset": str(dataset_path) if m in SKILL_METHODS or m == "bc_sac" else "",
+              "library": libraries.get(m), "deadline": deadline} for s in seeds for m in methods]
+    failures = 0
+    if args.jobs <= 1:
+        for task in tasks:
+            print(run_one(task), flush=True)
+    else:
+        with concurrent.futures.ProcessPoolExecutor(args.jobs, mp_context=mp.get_context("spawn")) as pool:
+            futures = {pool.submit(run_one, task): task for task in tasks}
+            for future in concurrent.futures.as_completed(futures):
+                task = futures[future]
+                try:
+                    print(future.result(), flush=True)
+                except Exception as error:  # report every failed run, keep the others going
+                    failures += 1
+                    print(f"[{task['method']} seed {task['seed']}] FAILED: {type(error).__name__}: {error}", flush=True)
+    if failures:
+        print(f"{failures} run(s) failed", file=sys.stderr)
+    return 1 if failures else 0
