@@ -16,7 +16,7 @@ from sb3_extract.offline import (
     embed_dataset,
     make_embedder,
 )
-from sb3_extract.offline.embed import (
+from sb3_extract.offline.backbones import (
     IMAGENET_MEAN,
     IMAGENET_STD,
     CLIPEmbedder,

@@ -1,5 +1,6 @@
 """Offline pipeline: trajectory datasets, frame/state embedders and skill extraction (EXTRACT phase 1)."""
 
+from sb3_extract.offline.backbones import CLIPEmbedder, R3MEmbedder
 from sb3_extract.offline.cluster import (
     ClusterConfig,
     ExtractionResult,
@@ -21,10 +22,8 @@ from sb3_extract.offline.datasets import (
 )
 from sb3_extract.offline.embed import (
     ActionEmbedder,
-    CLIPEmbedder,
     Embedder,
     ProprioEmbedder,
-    R3MEmbedder,
     StateEmbedder,
     dataset_fingerprint,
     embed_dataset,
