@@ -78,3 +78,12 @@ def test_the_three_pillars_are_at_the_top_and_envs_holds_worlds():
     envs = [m for m in graph if m.startswith("sb3_extract.envs")]
     assert envs
     assert not any(graph[m] & {"sb3_extract.wrapper", "sb3_extract.library", "sb3_extract.algos"} for m in envs)
+
+
+def test_the_offline_pipeline_imports_no_world_and_no_rl():
+    graph = import_graph()
+    above = ("sb3_extract.envs", "sb3_extract.wrapper", "sb3_extract.algos", "sb3_extract.demo", "sb3_extract.zoo")
+    offline = [m for m in graph if m.startswith("sb3_extract.offline")]
+    assert len(offline) > 5
+    offenders = {m: sorted(d for d in graph[m] if d.startswith(above)) for m in offline}
+    assert not any(offenders.values()), offenders

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
-from sb3_extract.commands.common import add_config_argument
+from sb3_extract.commands.common import add_config_argument, dataset_spec
 from sb3_extract.commands.config import add_dataclass_arguments, load_yaml_config, resolve
 from sb3_extract.offline.cluster import ClusterConfig
 from sb3_extract.offline.extract import ExtractOptions, extract_to_folder
@@ -21,6 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     options, cluster_config = resolve(args, [ExtractOptions, ClusterConfig], load_yaml_config(args.config))
+    if options.dataset is None:  # the scripted kitchen dataset, if generated; else an error naming --dataset
+        options = dataclasses.replace(options, dataset=dataset_spec(None))
     result, n_kept = extract_to_folder(options, cluster_config)
     stats = result.stats
     print(

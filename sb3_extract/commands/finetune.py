@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_extract.commands.common import add_config_argument
+from sb3_extract.commands.common import add_config_argument, dataset_spec
 from sb3_extract.commands.config import add_dataclass_arguments, load_yaml_config, resolve
 from sb3_extract.commands.pretrain import load_language
 from sb3_extract.offline.extract import open_dataset
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from sb3_extract.offline.pretrain import LIBRARY_DIR
 
     options, config = resolve(args, [FinetuneOptions, FinetuneConfig], load_yaml_config(args.config))
-    dataset, _ = open_dataset(options.dataset, options.dataset_kwargs)
+    dataset, _ = open_dataset(dataset_spec(options.dataset), options.dataset_kwargs)
     library = finetune_library(
         Path(options.library).expanduser(),
         dataset,

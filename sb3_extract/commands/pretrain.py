@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_extract.commands.common import add_config_argument
+from sb3_extract.commands.common import add_config_argument, dataset_spec
 from sb3_extract.commands.config import add_dataclass_arguments, load_yaml_config, resolve
 from sb3_extract.offline.extract import open_dataset
 from sb3_extract.offline.pretrain import PretrainConfig
@@ -71,7 +71,8 @@ def load_language(path: str | None, model: str | None = None, dataset: Any = Non
 def dataset_for_extraction(meta: dict[str, Any], spec: str | None, kwargs: dict[str, Any] | None, labels: list) -> Any:
     """Load the extraction's dataset and keep the trajectories the extraction kept (checked against its labels)."""
     recorded = meta.get("dataset", {})
-    dataset, resolved = open_dataset(spec or recorded.get("spec"), recorded.get("kwargs", {}) if kwargs is None else kwargs)
+    loader_kwargs = recorded.get("kwargs", {}) if kwargs is None else kwargs
+    dataset, resolved = open_dataset(dataset_spec(spec or recorded.get("spec")), loader_kwargs)
     kept = meta.get("kept_trajectories", list(range(len(dataset))))
     if kept and max(kept) >= len(dataset):
         raise ValueError(

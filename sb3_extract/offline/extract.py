@@ -2,12 +2,11 @@
 
 :func:`extract_to_folder` writes an extraction folder (:mod:`sb3_extract.offline.extraction_io`); ``sb3-extract
 extract`` (:mod:`sb3_extract.commands.extract`) and the demo (:mod:`sb3_extract.demo`) both run it.
-:func:`open_dataset` resolves a dataset spec (default: the scripted kitchen dataset) for every stage.
+:func:`open_dataset` loads a dataset spec for every stage (the CLI's default dataset is its own concern).
 """
 
 from __future__ import annotations
 
-import importlib
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +24,7 @@ class ExtractOptions:
     out: str
     """Output folder (segments.csv, labels.npz, clustering.npz, stats.json, extraction.json)."""
     dataset: str | None = None
-    """Dataset: .npz or .hdf5/.h5 file, or a local Minari id/folder (default: the scripted kitchen dataset)."""
+    """Dataset: .npz or .hdf5/.h5 file, or a local Minari id/folder (the CLI's default: the scripted kitchen dataset)."""
     dataset_kwargs: dict[str, Any] = field(default_factory=dict)
     """Options of the dataset loader, e.g. '{image_key: agentview_rgb}' for HDF5."""
     embedder: str = "state"
@@ -44,35 +43,11 @@ class ExtractOptions:
     """Show progress bars."""
 
 
-NO_DATASET_HINT = (
-    "pass --dataset PATH (a .npz or .hdf5 file, or a local Minari dataset id/folder); the default scripted kitchen dataset"
-)
-
-
-def default_dataset_spec() -> str:
-    """Path of the scripted kitchen dataset of :mod:`sb3_extract.envs.kitchen_data`, if it is installed and generated.
-
-    :raises FileNotFoundError: telling the user to pass ``--dataset`` when it is not available
-    """
-    try:
-        kitchen_data = importlib.import_module("sb3_extract.envs.kitchen_data")
-    except ImportError as error:
-        raise FileNotFoundError(f"No dataset given: {NO_DATASET_HINT} is unavailable ({error}).") from error
-    path = Path(kitchen_data.default_dataset_path())
-    if not path.exists():
-        raise FileNotFoundError(
-            f"No dataset given and the default scripted kitchen dataset {path} has not been generated: "
-            f"{NO_DATASET_HINT.split(';')[0]}, or generate it with "
-            f"`python -m sb3_extract.envs.kitchen_data --out {path}` (or `sb3-extract demo`)."
-        )
-    return str(path)
-
-
-def open_dataset(spec: str | None, kwargs: dict[str, Any] | None = None) -> tuple[Any, str]:
-    """Load a dataset (the default kitchen dataset when ``spec`` is None): (dataset, resolved spec)."""
+def open_dataset(spec: str, kwargs: dict[str, Any] | None = None) -> tuple[Any, str]:
+    """Load a dataset (a file, a Minari folder or a local Minari id): (dataset, resolved spec: an existing path made
+    absolute, so that later stages can reopen it from anywhere)."""
     from sb3_extract.offline.datasets import load_dataset
 
-    spec = spec or default_dataset_spec()
     path = Path(spec).expanduser()
     resolved = str(path.resolve()) if path.exists() else spec
     return load_dataset(resolved, **(kwargs or {})), resolved
@@ -97,6 +72,8 @@ def extract_to_folder(
         raise ValueError(f"Output folder {out} already exists: pass --overwrite or choose another folder.")
     embedder = make_embedder(options.embedder, **options.embedder_kwargs)
     if dataset is None:
+        if options.dataset is None:
+            raise ValueError("No dataset: set ExtractOptions.dataset or pass the loaded dataset")
         dataset, spec = open_dataset(options.dataset, options.dataset_kwargs)
     kept = validate(dataset, min_length=cluster_config.smoothing_window, on_bad=options.on_bad)
     kept_ids = {id(t) for t in kept}
