@@ -6,16 +6,12 @@ import torch as th
 from _offline_data import TINY, extract, make_dataset, tiny_config
 
 from sb3_extract.library import SkillLibrary
+from sb3_extract.offline.checkpoints import list_checkpoints
 from sb3_extract.offline.cluster import Segment, SkillClusterer
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
-from sb3_extract.offline.pretrain import (
-    PretrainConfig,
-    build_windows,
-    list_checkpoints,
-    pretrain_library,
-    split_segments,
-)
+from sb3_extract.offline.pretrain import PretrainConfig, build_windows, pretrain_library
 from sb3_extract.offline.segments import SkillWindows, obs_spec_for, segments_to_array
+from sb3_extract.offline.training import split_segments
 from sb3_extract.testing import PointGoalEnv
 from sb3_extract.wrapper import SkillEnvWrapper
 

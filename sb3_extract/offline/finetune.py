@@ -21,17 +21,9 @@ import numpy as np
 
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.checkpoints import check_output_dir, jsonable, run_fingerprint, write_json
-from sb3_extract.offline.pretrain import (
-    LIBRARY_DIR,
-    TrainConfig,
-    _check_dataset,
-    _language_array,
-    _segment_stats,
-    build_windows,
-    train_skill_model,
-    trainable_copy,
-)
+from sb3_extract.offline.pretrain import LIBRARY_DIR, _check_dataset, _language_array, _segment_stats, build_windows
 from sb3_extract.offline.segments import check_segments, segments_to_array
+from sb3_extract.offline.training import TrainConfig, train_skill_model, trainable_copy
 
 logger = logging.getLogger(__name__)
 
@@ -40,7 +32,7 @@ __all__ = ["FinetuneConfig", "finetune_library", "label_with_library"]
 
 @dataclass(frozen=True)
 class FinetuneConfig(TrainConfig):
-    """Fine-tuning settings (optimisation as :class:`~sb3_extract.offline.pretrain.TrainConfig`, fewer epochs)."""
+    """Fine-tuning settings (optimisation as :class:`~sb3_extract.offline.training.TrainConfig`, fewer epochs)."""
 
     epochs: int = 20
     """Number of passes over the target demos' segments."""
