@@ -28,6 +28,14 @@ saves its model and replay buffer (``<out>/cache/runs/<method>/seed<k>/``), so a
 last evaluation (the episode in progress is dropped). Shared artifacts are built once, in the parent process, and
 cached under ``<out>/cache``: the dataset, the EXTRACT extraction and the EXTRACT and SPiRL libraries.
 
+Ablations: a config's ``variants`` section adds methods that are a built-in method's section with some keys merged
+over it (``extract_kl_sum: {base: extract, algo: {kl_reduction: sum}}``); ``base_config: kitchen.yaml`` takes the
+other sections from another file, and ``--table ablations`` writes ``<out>/ablations.csv`` (and ``report --table``
+its plot and table). Variants that keep their base's ``pretrain``, ``cluster`` and ``embedder`` reuse its library::
+
+    python benchmarks/run.py --config benchmarks/configs/ablations.yaml --table ablations \\
+        --methods extract_kl_sum,extract_smdp --seeds 0 --env-steps 150000
+
 ``report`` writes ``<out>/kitchen.png`` (mean +- std over seeds vs env steps, deterministic and stochastic panels)
 and ``<out>/kitchen.md`` (returns at 100k/300k/1M env steps, env steps to reach returns 1, 2, 3, training
 wall-clock and env steps/s).
@@ -68,12 +76,13 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "kitchen.yaml"
 SECTION_KEYS: dict[str, set[str]] = {
     "dataset": {"episodes", "seed", "workers", "max_steps"},
     "env": {"max_episode_steps", "gamma"},
-    "extract": {"embedder", "cluster", "pretrain", "algo"},
-    "spirl": {"horizon", "pretrain", "algo"},
+    "extract": {"embedder", "cluster", "pretrain", "algo", "wrapper"},
+    "spirl": {"horizon", "pretrain", "algo", "wrapper"},
     "sac": {"algo"},
     "bc_sac": {"bc", "algo"},
-    "extract_cl": {"embedder", "cluster", "pretrain", "algo"},
-    "spirl_cl": {"horizon", "pretrain", "algo"},
+    "extract_cl": {"embedder", "cluster", "pretrain", "algo", "wrapper"},
+    "spirl_cl": {"horizon", "pretrain", "algo", "wrapper"},
+    "variants": set(),  # any names: see load_config
 }
 REPORT_STEPS = (100_000, 300_000, 1_000_000)
 REPORT_RETURNS = (1.0, 2.0, 3.0)
@@ -89,11 +98,20 @@ def load_config(path: str | os.PathLike) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"No benchmark config at {path}; see {DEFAULT_CONFIG} for the format")
     config = yaml.safe_load(path.read_text()) or {}
+    if "base_config" in config:  # another settings file under this one: its sections, with this file's keys on top
+        base_path = path.parent / str(config.pop("base_config"))
+        base = load_config(base_path)
+        base.pop("variants")
+        for name in CLOSED_LOOP:  # derived again below from the merged sections unless this file sets them
+            base.pop(name)
+        config = {**base, **{k: {**base.get(k, {}), **(v or {})} if k in base else v for k, v in config.items()}}
     unknown = sorted(set(config) - set(SECTION_KEYS))
     if unknown:
         raise ValueError(f"{path}: unknown sections {unknown}; known: {sorted(SECTION_KEYS)}")
     for section, keys in SECTION_KEYS.items():
         config.setdefault(section, {})
+        if section == "variants":
+            continue
         bad = sorted(set(config[section]) - keys)
         if bad:
             raise ValueError(f"{path}: unknown keys {bad} in section {section!r}; known: {sorted(keys)}")
@@ -102,9 +120,46 @@ def load_config(path: str | os.PathLike) -> dict[str, Any]:
             section = json.loads(json.dumps(config[base]))  # a deep copy
             section["pretrain"] = {**section.get("pretrain", {}), "decoder": "closed_loop"}
             config[variant] = section
+    config["variants"] = _resolve_variants(path, config)
     config["dataset"] = {"episodes": 600, "seed": 0, "workers": 2, "max_steps": 450, **config["dataset"]}
     config["env"] = {"max_episode_steps": 280, "gamma": 0.99, **config["env"]}
     return config
+
+
+def _resolve_variants(path: Path, config: dict[str, Any]) -> dict[str, str]:
+    """Add each ``variants`` entry as a method section of its own; return ``{variant: built-in method}``.
+
+    A variant (for ablations) is ``name: {base: METHOD, <keys of METHOD's section>}``: the base's section with the
+    given sub-dicts merged over it (``algo: {kl_reduction: sum}`` changes one argument and keeps the others). A variant
+    whose ``pretrain``/``cluster``/``embedder`` equal its base's reuses the base's cached library.
+    """
+    variants = config.pop("variants") or {}
+    if not isinstance(variants, dict):
+        raise ValueError(f"{path}: variants must map names to sections, got {type(variants).__name__}")
+    bases = {}
+    for name, spec in variants.items():
+        spec = dict(spec or {})
+        base = spec.pop("base", None)
+        if name in SECTION_KEYS or name == "oracle":
+            raise ValueError(f"{path}: variant name {name!r} is taken by a built-in section; choose another")
+        if base not in METHODS or base == "oracle":
+            raise ValueError(f"{path}: variant {name!r} needs base: one of {[m for m in METHODS if m != 'oracle']}, "
+                             f"got {base!r}")
+        bad = sorted(set(spec) - SECTION_KEYS[base])
+        if bad:
+            raise ValueError(f"{path}: unknown keys {bad} in variant {name!r} of {base!r}; "
+                             f"known: {sorted(SECTION_KEYS[base])}")
+        section = json.loads(json.dumps(config[base]))
+        for key, value in spec.items():
+            section[key] = {**section.get(key, {}), **value} if isinstance(value, dict) else value
+        config[name] = section
+        bases[name] = base
+    return bases
+
+
+def builtin(config: dict[str, Any], method: str) -> str:
+    """The built-in method a (possibly variant) method runs as."""
+    return config.get("variants", {}).get(method, method)
 
 
 def short_hash(obj: Any) -> str:
@@ -112,13 +167,13 @@ def short_hash(obj: Any) -> str:
     return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:10]
 
 
-def parse_budgets(default: int, overrides: list[str], methods: list[str]) -> dict[str, int]:
+def parse_budgets(default: int, overrides: list[str], methods: list[str], known: Any = METHODS) -> dict[str, int]:
     """``--env-steps N`` for every method, ``--budget method=N`` (repeatable) for some."""
     budgets = {m: int(default) for m in methods}
     for item in overrides:
         name, sep, value = item.partition("=")
-        if not sep or name not in METHODS:
-            raise ValueError(f"--budget takes METHOD=ENV_STEPS with METHOD in {METHODS}, got {item!r}")
+        if not sep or name not in known:
+            raise ValueError(f"--budget takes METHOD=ENV_STEPS with METHOD in {tuple(known)}, got {item!r}")
         budgets[name] = int(value)
     if any(b <= 0 for b in budgets.values()):
         raise ValueError(f"env-step budgets must be positive, got {budgets}")
@@ -182,7 +237,7 @@ def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
     pretrain = _pretrain_config(section)
     key = short_hash([str(dataset_path.resolve()), embedder_name, cluster.to_dict()])
-    run_dir = cache / f"library_{method}_{short_hash([key, pretrain.to_dict()])}"
+    run_dir = cache / f"library_{builtin(config, method)}_{short_hash([key, pretrain.to_dict()])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     dataset = load_minari(dataset_path)
@@ -214,7 +269,7 @@ def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any],
         raise ValueError(f"spirl.pretrain.max_len ({pretrain.max_len}) must equal spirl.horizon ({horizon})")
     # one skill: the skill prior's loss is identically 0, so its settings are not part of the library's identity
     key = {k: v for k, v in pretrain.to_dict().items() if k != "skill_prior_smoothing"}
-    run_dir = cache / f"library_{method}_{short_hash([str(dataset_path.resolve()), horizon, key])}"
+    run_dir = cache / f"library_{builtin(config, method)}_{short_hash([str(dataset_path.resolve()), horizon, key])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     print(f"pretraining the {method} library (H={horizon}) in {run_dir}", flush=True)
@@ -267,8 +322,10 @@ def append_row(path: Path, row: dict[str, Any]) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- one run
-def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: int) -> Any:
-    """A one-env ``DummyVecEnv`` of the kitchen target task with ``Monitor``; skill methods get ``SkillEnvWrapper``."""
+def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: int,
+             wrapper: dict[str, Any] | None = None) -> Any:
+    """A one-env ``DummyVecEnv`` of the kitchen target task with ``Monitor``; skill methods get ``SkillEnvWrapper``
+    (with the section's ``wrapper`` keyword arguments, e.g. ``progress_threshold``)."""
     from stable_baselines3.common.env_util import make_vec_env
 
     import sb3_extract
@@ -281,7 +338,7 @@ def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: in
         seed=seed,
         env_kwargs={"max_episode_steps": int(env_cfg["max_episode_steps"])},
         wrapper_class=SkillEnvWrapper if skill else None,
-        wrapper_kwargs={"library": library, "gamma": float(env_cfg["gamma"])} if skill else None,
+        wrapper_kwargs={"library": library, "gamma": float(env_cfg["gamma"]), **(wrapper or {})} if skill else None,
     )
 
 
@@ -299,18 +356,19 @@ def build_model(method: str, env: Any, config: dict[str, Any], seed: int, datase
     """A fresh model of ``method`` (BC+SAC: cloned on the dataset first) and extra info to keep in the run state."""
     gamma = float(config["env"]["gamma"])
     kwargs = {"seed": seed, "device": "cpu", "verbose": 0, "gamma": gamma, **config[method].get("algo", {})}
-    if method in SKILL_METHODS:
+    kind = builtin(config, method)
+    if kind in SKILL_METHODS:
         from sb3_extract.algos import PriorSAC
 
         return PriorSAC("SkillPolicy", env, **kwargs), {}
-    if method == "sac":
+    if kind == "sac":
         from stable_baselines3 import SAC
 
         return SAC("MlpPolicy", env, **kwargs), {}
     from sb3_extract.baselines.bc import BCConfig, dataset_pairs, make_bc_sac
     from sb3_extract.offline.datasets import load_minari
 
-    bc_config = BCConfig.from_dict({"seed": seed, **config["bc_sac"].get("bc", {})})
+    bc_config = BCConfig.from_dict({"seed": seed, **config[method].get("bc", {})})
     start = time.perf_counter()
     observations, actions = dataset_pairs(load_minari(dataset_path))
     model, metrics = make_bc_sac(env, observations, actions, bc_config, **kwargs)
@@ -434,8 +492,9 @@ def _train_and_evaluate(task: dict[str, Any], method: str, seed: int, config: di
     todo = [m for m in points if m not in finished(csv_path, method, seed)]  # re-read: another process may have run
     if not todo:
         return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
-    train_env = make_env(method, task.get("library"), config["env"], seed)
-    eval_env = make_env(method, task.get("library"), config["env"], 10_000 + seed)
+    kind, wrapper = builtin(config, method), config[method].get("wrapper")
+    train_env = make_env(kind, task.get("library"), config["env"], seed, wrapper)
+    eval_env = make_env(kind, task.get("library"), config["env"], 10_000 + seed, wrapper)
     try:
         return _run_milestones(task, method, seed, config, csv_path, run_dir, points, todo, tag, identity,
                                train_env, eval_env)
@@ -449,7 +508,7 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
                     eval_env: Any) -> str:
     """Load or build the model, then train to each milestone, checkpoint and evaluate."""
     state_path = run_dir / "state.json"
-    algo = _algo_class(method)
+    algo = _algo_class(builtin(config, method))
     if state_path.exists():
         state = json.loads(state_path.read_text())
         if state.get("config") != identity:
@@ -558,14 +617,14 @@ def report_table(rows: list[dict[str, str]], column: str) -> list[str]:
     return lines
 
 
-def write_report(out: Path) -> tuple[Path, Path]:
-    """Plot and markdown table of ``<out>/kitchen.csv`` (each written to a temporary name, then renamed)."""
+def write_report(out: Path, table: str = TASK) -> tuple[Path, Path]:
+    """Plot and markdown table of ``<out>/<table>.csv`` (each written to a temporary name, then renamed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    csv_path = out / f"{TASK}.csv"
+    csv_path = out / f"{table}.csv"
     rows = read_rows(csv_path)
     if not rows:
         raise FileNotFoundError(f"No results in {csv_path}: run the sweep first (python benchmarks/run.py --methods ...)")
@@ -590,8 +649,8 @@ def write_report(out: Path) -> tuple[Path, Path]:
     axes[0].set_ylim(-0.1, 4.1)
     axes[0].set_ylabel("return (subtasks done, max 4): mean +- std over seeds")
     fig.tight_layout()
-    png = out / f"{TASK}.png"
-    tmp_png = out / f".{TASK}.png.tmp"
+    png = out / f"{table}.png"
+    tmp_png = out / f".{table}.png.tmp"
     fig.savefig(tmp_png, format="png", dpi=110)
     plt.close(fig)
     os.replace(tmp_png, png)
@@ -601,9 +660,9 @@ def write_report(out: Path) -> tuple[Path, Path]:
              "undiscounted return; steps to a return: first evaluation whose seed-mean reaches it ('> N': not "
              "within the N env steps run, a lower bound). Training time excludes evaluations and offline stages.", "",
              "## Deterministic policy", "", *report_table(rows, "return"), "",
-             "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({TASK}.png)", ""]
-    md = out / f"{TASK}.md"
-    tmp_md = out / f".{TASK}.md.tmp"
+             "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({table}.png)", ""]
+    md = out / f"{table}.md"
+    tmp_md = out / f".{table}.md.tmp"
     tmp_md.write_text("\n".join(lines))
     os.replace(tmp_md, md)
     return png, md
@@ -611,15 +670,19 @@ def write_report(out: Path) -> tuple[Path, Path]:
 
 # ---------------------------------------------------------------------------------------------------- CLI
 def sweep(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    known = (*METHODS, *config["variants"])
     methods = [m for m in args.methods.split(",") if m]
-    bad = [m for m in methods if m not in METHODS]
+    bad = [m for m in methods if m not in known]
     if bad or not methods:
-        raise ValueError(f"--methods takes a comma-separated subset of {METHODS}, got {args.methods!r}")
+        raise ValueError(f"--methods takes a comma-separated subset of {known} (the built-in methods and the "
+                         f"config's variants), got {args.methods!r}")
     seeds = [int(s) for s in args.seeds.split(",") if s != ""]
     if args.eval_every <= 0 or args.eval_episodes <= 0:
         raise ValueError("--eval-every and --eval-episodes must be positive")
-    budgets = parse_budgets(args.env_steps, args.budget, methods)
-    config = load_config(args.config)
+    if not args.table.isidentifier():
+        raise ValueError(f"--table names the results files (<table>.csv): use letters, digits and _, got {args.table!r}")
+    budgets = parse_budgets(args.env_steps, args.budget, methods, known)
     import torch as th
 
     th.set_num_threads(1)  # one core per process (the offline stages run here, the runs in --jobs workers)
@@ -631,11 +694,12 @@ def sweep(args: argparse.Namespace) -> int:
     deadline = time.time() + 60 * args.time_limit_min if args.time_limit_min else 0.0
 
     # shared artifacts first, once, in this process (flat SAC and the oracle need no data)
-    needs_data = any(m in SKILL_METHODS or m == "bc_sac" for m in methods)
-    dataset_path = prepare_dataset(cache, config, args.dataset) if needs_data else Path("")
+    kinds = {m: builtin(config, m) for m in methods}
+    uses_data = {m: kinds[m] in SKILL_METHODS or kinds[m] == "bc_sac" for m in methods}
+    dataset_path = prepare_dataset(cache, config, args.dataset) if any(uses_data.values()) else Path("")
     libraries: dict[str, str] = {}
     for method in methods:
-        base = CLOSED_LOOP.get(method, method)
+        base = CLOSED_LOOP.get(kinds[method], kinds[method])
         if base == "extract":
             libraries[method] = str(build_extract_library(cache, dataset_path, config, method))
         elif base == "spirl":
@@ -643,9 +707,8 @@ def sweep(args: argparse.Namespace) -> int:
 
     # seed-major order: with two jobs, every method's seed 0 comes before any seed 1
     tasks = [{"method": m, "seed": s, "budget": 0 if m == "oracle" else budgets[m], "eval_every": args.eval_every,
-              "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{TASK}.csv"),
-              "run_dir": str(cache / "runs" / m / f"seed{s}"),
-              "dataset": str(dataset_path) if m in SKILL_METHODS or m == "bc_sac" else "",
+              "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{args.table}.csv"),
+              "run_dir": str(cache / "runs" / m / f"seed{s}"), "dataset": str(dataset_path) if uses_data[m] else "",
               "library": libraries.get(m), "deadline": deadline} for s in seeds for m in methods]
     failures = 0
     if args.jobs <= 1:
@@ -670,9 +733,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "report":
         parser = argparse.ArgumentParser(prog="run.py report", description="Plot and table of a finished sweep")
-        parser.add_argument("--out", default="benchmarks/results", help="results folder holding kitchen.csv")
+        parser.add_argument("--out", default="benchmarks/results", help="results folder holding <table>.csv")
+        parser.add_argument("--table", default=TASK, help="results table name (<table>.csv; e.g. ablations)")
         args = parser.parse_args(argv[1:])
-        png, md = write_report(Path(args.out))
+        png, md = write_report(Path(args.out), args.table)
         print(f"wrote {png} and {md}")
         return 0
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
@@ -686,7 +750,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation and policy mode")
     parser.add_argument("--dataset", default=None, help="kitchen Minari dataset folder (default: generate one)")
     parser.add_argument("--out", default="benchmarks/results", help="results folder (CSV, plot, table, cache/)")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML settings of the methods")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML settings of the methods (and variants)")
+    parser.add_argument("--table", default=TASK, help="name of the results table: <out>/<table>.csv, .md, .png")
     parser.add_argument("--jobs", type=int, default=2, help="runs at a time (processes)")
     parser.add_argument("--time-limit-min", type=float, default=0.0,
                         help="do not start a training chunk that would end after this many minutes (0: no limit)")

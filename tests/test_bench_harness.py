@@ -286,6 +286,49 @@ def test_oracle_is_a_ceiling_line_in_the_report(tmp_path):
     assert "| oracle | 2 |" in (tmp_path / "kitchen.md").read_text()
 
 
+def test_variants_merge_over_their_base_and_are_checked(tmp_path):
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    path = tmp_path / "ablations.yaml"
+    path.write_text("base_config: base.yaml\nenv: {gamma: 0.9}\nvariants:\n"
+                    "  kl_sum: {base: extract, algo: {kl_reduction: sum}}\n"
+                    "  thr: {base: extract, wrapper: {progress_threshold: 0.5}}\n")
+    config = harness.load_config(path)
+    base = harness.load_config(tmp_path / "base.yaml")
+    assert config["variants"] == {"kl_sum": "extract", "thr": "extract"}
+    assert config["env"] == {**base["env"], "gamma": 0.9}  # this file's keys on top of the base file's
+    assert config["kl_sum"]["algo"] == {**base["extract"]["algo"], "kl_reduction": "sum"}  # one argument changed
+    assert config["kl_sum"]["pretrain"] == base["extract"]["pretrain"]
+    assert config["thr"]["wrapper"] == {"progress_threshold": 0.5} and "wrapper" not in config["extract"]
+    assert harness.builtin(config, "thr") == "extract" and harness.builtin(config, "sac") == "sac"
+    for bad, message in (("  x: {base: nope}", "needs base"), ("  sac: {base: extract}", "taken by a built-in"),
+                         ("  x: {base: sac, pretrain: {epochs: 1}}", "unknown keys")):
+        path.write_text(f"base_config: base.yaml\nvariants:\n{bad}\n")
+        with pytest.raises(ValueError, match=message):
+            harness.load_config(path)
+
+
+def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    config = tmp_path / "ablations.yaml"
+    config.write_text("base_config: base.yaml\nvariants:\n  thr: {base: extract, wrapper: {max_skill_len: 2}}\n")
+    out = tmp_path / "results"
+    _run("--methods", "extract,thr", "--env-steps", "40", "--seeds", "0", "--eval-every", "40", "--eval-episodes", "1",
+         "--jobs", "1", "--out", str(out), "--config", str(config), "--table", "ablations")
+    assert not (out / "kitchen.csv").exists()
+    rows = _rows(out / "ablations.csv")
+    assert sorted((r["method"], int(r["env_steps"])) for r in rows) == [("extract", 0), ("extract", 40), ("thr", 0),
+                                                                         ("thr", 40)]
+    assert len(list((out / "cache").glob("library_*"))) == 1  # the variant reuses its base's library
+    # the wrapper's keyword arguments reach it: skills cut at 2 steps make many more decisions in the same env steps
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    decisions = {m: load_from_pkl(next((out / "cache" / "runs" / m / "seed0").glob("buffer_*.pkl"))).size()
+                 for m in ("extract", "thr")}
+    assert decisions["thr"] >= 20 and decisions["thr"] > 2 * decisions["extract"], decisions
+    harness.write_report(out, "ablations")
+    assert "| thr | 1 |" in (out / "ablations.md").read_text()
+
+
 def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):
     path = tmp_path / "kitchen.csv"
     _write(path, [("sac", 0, 0, 0.0, 0)])

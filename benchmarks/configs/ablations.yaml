@@ -1,0 +1,21 @@
+# Ablations of `python benchmarks/run.py` (issue [bench-v2]): the kitchen settings with one change each.
+#   python benchmarks/run.py --config benchmarks/configs/ablations.yaml --table ablations \
+#       --methods extract_kl_sum,extract_smdp,extract_critic_01 --seeds 0 --env-steps 150000 --out benchmarks/results
+# Each variant is its base's section with the keys below merged over it; variants that keep the base's pretrain,
+# cluster and embedder reuse its cached library (same --out). The baseline row is `extract` in kitchen.csv.
+base_config: kitchen.yaml
+variants:
+  # each [faithful] change switched back alone (the 0.1 behaviour)
+  extract_kl_sum: {base: extract, algo: {kl_reduction: sum}}                  # KLs summed: 8x / 5x stronger
+  extract_smdp: {base: extract, algo: {smdp: true}}                           # 0.99 per env step, not per decision
+  extract_critic_01: {base: extract, algo: {policy_kwargs: {net_arch: [256, 256], arg_layer: 1}}}  # 0.1's critic
+  extract_threshold_09: {base: extract, wrapper: {progress_threshold: 0.9}}   # stop a skill at progress 0.9
+  extract_teacher_forcing: {base: extract, pretrain: {decoder_training: teacher_forcing}}  # new library
+  extract_short_pretrain: {base: extract, pretrain: {max_steps: 800}}         # 0.1's budget: new library
+  # the paper's appendix ablation: what the clustering embeds (state is the default)
+  extract_embed_proprio: {base: extract, embedder: proprio}
+  extract_embed_action: {base: extract, embedder: action}
+  # the paper's K ablation (K = 8 is the default)
+  extract_k3: {base: extract, cluster: {n_skills: 3}}
+  extract_k5: {base: extract, cluster: {n_skills: 5}}
+  extract_k15: {base: extract, cluster: {n_skills: 15}}
