@@ -100,6 +100,14 @@ def _run(*args: str) -> str:
     return proc.stdout
 
 
+def _run_script(name: str, *args: str) -> str:
+    env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / name), *args], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc.stdout
+
+
 def _rows(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as handle:
         return list(csv.DictReader(handle))
@@ -327,6 +335,22 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
     assert decisions["thr"] >= 20 and decisions["thr"] > 2 * decisions["extract"], decisions
     harness.write_report(out, "ablations")
     assert "| thr | 1 |" in (out / "ablations.md").read_text()
+
+    # policy_trace.py on the trained model: one record per decision, grouped by stage
+    trace = _load_script("policy_trace.py")
+    run_dir = out / "cache" / "runs" / "extract" / "seed0"
+    log = _run_script("policy_trace.py", "--model", str(next(run_dir.glob("model_*.zip"))), "--library",
+                      str(next((out / "cache").glob("library_*/final_library"))), "--episodes", "2",
+                      "--max-episode-steps", "12", "--json", str(tmp_path / "trace.json"))
+    import json
+
+    saved = json.loads((tmp_path / "trace.json").read_text())
+    assert saved["summary"]["episodes"] == 2 and '"stages"' in log
+    for episode in saved["episodes"]:
+        assert sum(d["steps"] for d in episode["decisions"]) == 12  # the time limit, in env steps
+        assert all(1 <= d["steps"] <= 10 and len(d["q"]) == 2 and 0 < d["pi"] <= 1 for d in episode["decisions"])
+    stage0 = trace.summarise(saved["episodes"], 2)["stages"][0]
+    assert stage0["decisions"] == sum(len(e["decisions"]) for e in saved["episodes"])
 
 
 def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):
