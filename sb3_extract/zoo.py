@@ -7,9 +7,10 @@ This module adds ``prior_sac`` to those three dicts, then hands the command line
 
 What it adds on top:
 
-* ``--algo`` defaults to ``prior_sac``, and ``-conf`` to the first of ``zoo_configs/<algo>.yml`` and
-  ``zoo_configs/<algo>_*.yml`` of this repository with an entry for ``--env`` (rl-zoo3's own files know nothing of
-  our envs);
+* ``--algo`` defaults to ``prior_sac``, and ``-conf`` to the first of ``<algo>.yml`` and ``<algo>_*.yml`` with an
+  entry for ``--env`` among the default hyperparameters that ship inside the package (:data:`CONFIG_DIR`,
+  ``sb3_extract/zoo_configs/``; rl-zoo3's own files know nothing of our envs). ``zoo_configs/`` of the repository
+  holds the same files to copy, edit and pass with ``-conf``;
 * before anything is trained or loaded, the ``SkillEnvWrapper`` entries of ``env_wrapper`` are checked: the skill
   library must exist, load, and fit the env (action space, observation spec), and its ``gamma`` must equal the
   algorithm's under semi-MDP discounting. A bad entry ends the command with one ``error:`` line (exit status 2)
@@ -42,8 +43,8 @@ import yaml
 
 ALGO = "prior_sac"
 COMMANDS = ("train", "enjoy", "optimize")
-#: ``zoo_configs/`` of the source tree (present in a clone / editable install)
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "zoo_configs"
+#: the default hyperparameters, shipped as package data (``sb3_extract/zoo_configs/*.yml``, in the wheel too)
+CONFIG_DIR = Path(__file__).resolve().parent / "zoo_configs"
 #: hidden sizes of the critics for the sampler's ``net_arch`` choice
 NET_ARCHS: dict[str, list[int]] = {"small": [64, 64], "medium": [256, 256], "big": [400, 300]}
 
@@ -278,7 +279,7 @@ def check_env_wrappers(
     entries = _wrapper_entries(hyperparams)
     classes = [_import(name) for name, _ in entries]
     skill_entries = [i for i, cls in enumerate(classes) if isinstance(cls, type) and issubclass(cls, SkillEnvWrapper)]
-    example = "env_wrapper:\n  - sb3_extract.envs.wrapper.SkillEnvWrapper:\n      library: runs/demo/library"
+    example = "env_wrapper:\n  - sb3_extract.SkillEnvWrapper:\n      library: runs/demo/library"
     if algo == ALGO and not skill_entries:
         raise ZooConfigError(f"{where}: prior_sac needs the env wrapped by SkillEnvWrapper; add\n{example}")
     libraries = []
@@ -363,7 +364,7 @@ def _known_args(rest: list[str], command: str) -> argparse.Namespace:
 
 
 def _default_conf(algo: str, env_id: str) -> str | None:
-    """``zoo_configs/<algo>.yml``, else the first ``zoo_configs/<algo>_*.yml``, that has an entry for ``env_id``."""
+    """The packaged ``<algo>.yml``, else the first packaged ``<algo>_*.yml``, that has an entry for ``env_id``."""
     candidates = [CONFIG_DIR / f"{algo}.yml", *sorted(CONFIG_DIR.glob(f"{algo}_*.yml"))]
     for conf in candidates:
         if conf.is_file():
@@ -463,11 +464,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 known.conf_file = _default_conf(known.algo, known.env)
                 if known.conf_file is not None:
                     rest = ["-conf", known.conf_file, *rest]
+                    print(f"note: no -conf given: using the default hyperparameters in {known.conf_file} "
+                          "(copy the file, edit it and pass -conf FILE.yml to change them)", file=sys.stderr)
             if known.conf_file is not None:
                 _preflight_train(known, known.algo)
             elif known.algo == ALGO:
                 raise ZooConfigError(
-                    f"No zoo config for prior_sac on {known.env}: pass -conf FILE.yml (see zoo_configs/prior_sac.yml)"
+                    f"No zoo config for prior_sac on {known.env}: pass -conf FILE.yml (see {CONFIG_DIR / 'prior_sac.yml'})"
                 )
     except ZooConfigError as error:
         print(f"error: {error}", file=sys.stderr)

@@ -16,8 +16,9 @@ pytest.importorskip("rl_zoo3")
 
 ENV_ID = "sb3_extract/KitchenMKBL-v0"
 ENV_NAME = "sb3_extract-KitchenMKBL-v0"  # rl-zoo3's folder name for the id
-WRAPPER = "sb3_extract.envs.wrapper.SkillEnvWrapper"
-CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"
+WRAPPER = "sb3_extract.SkillEnvWrapper"  # the public path the shipped configs use
+CONFIGS = zoo.CONFIG_DIR  # the packaged defaults (sb3_extract/zoo_configs/)
+REPO_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs"  # the editable copy
 
 
 @pytest.fixture(scope="module")
@@ -165,6 +166,43 @@ def test_shipped_configs(conf):
         assert ENV_ID in table
     if conf.name == "prior_sac.yml":
         assert table[ENV_ID]["env_wrapper"][0][WRAPPER]["library"] == "runs/demo/library"  # what `sb3-extract demo` writes
+
+
+def test_configs_ship_with_the_package():
+    """The defaults live in the package (so a wheel has them); zoo_configs/ of the repository is the same files."""
+    assert CONFIGS == Path(sb3_extract.__file__).resolve().parent / "zoo_configs"
+    packaged = sorted(path.name for path in CONFIGS.glob("*.yml"))
+    assert packaged == ["prior_sac.yml", "prior_sac_libero.yml", "sac.yml"]
+    if REPO_CONFIGS.is_dir():  # a clone: the editable copy must not drift from what ships
+        assert sorted(path.name for path in REPO_CONFIGS.glob("*.yml")) == packaged
+        for name in packaged:
+            assert (REPO_CONFIGS / name).read_text() == (CONFIGS / name).read_text(), f"zoo_configs/{name} differs"
+    for name in packaged:
+        assert "sb3_extract.envs.wrapper" not in (CONFIGS / name).read_text()  # the public path only
+
+
+def test_train_without_conf_uses_the_packaged_defaults(kitchen_library, tmp_path, monkeypatch, capsys):
+    # the packaged prior_sac.yml names runs/demo/library, relative to the folder the command runs in
+    monkeypatch.chdir(tmp_path)
+    rc = zoo.main(["train", "--env", ENV_ID, "-n", "100", "-f", "logs"])
+    assert rc == 2  # no library there yet: the preflight names the packaged file, nothing is trained
+    err = capsys.readouterr().err
+    assert f"using the default hyperparameters in {CONFIGS / 'prior_sac.yml'}" in err
+    assert f"zoo config {CONFIGS / 'prior_sac.yml'}" in err and "runs/demo/library" in err and "does not exist" in err
+    assert not (tmp_path / "logs").exists()
+
+    (tmp_path / "runs" / "demo").mkdir(parents=True)
+    (tmp_path / "runs" / "demo" / "library").symlink_to(kitchen_library)
+    rc = zoo.main(["train", "--env", ENV_ID, "-n", "60", "-f", "logs", "--num-threads", "1", "--seed", "0",
+                   "-params", "policy_kwargs:dict(net_arch=[32,32])", "--eval-freq", "-1"])
+    assert rc == 0
+    saved = dict(yaml.load((tmp_path / "logs" / "prior_sac" / f"{ENV_NAME}_1" / ENV_NAME / "config.yml").read_text(),
+                           Loader=yaml.UnsafeLoader))
+    default = yaml.safe_load((CONFIGS / "prior_sac.yml").read_text())[ENV_ID]
+    assert saved["env_wrapper"] == default["env_wrapper"]  # public wrapper path, runs/demo/library
+    for key in ("alpha_d", "alpha_z", "kl_reduction", "buffer_size", "learning_starts"):
+        assert saved[key] == default[key], key
+    capsys.readouterr()
 
 
 def test_module_entry_point(tmp_path):

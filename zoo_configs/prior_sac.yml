@@ -1,3 +1,7 @@
+# Default hyperparameters. This file ships inside the package (sb3_extract/zoo_configs/) and
+# `python -m sb3_extract.zoo` uses it when no -conf is given; zoo_configs/ of the repository holds the same file
+# to copy, edit and pass with -conf FILE.yml.
+#
 # rl-zoo3 hyperparameters of PriorSAC (EXTRACT's skill-based SAC). Run with the launcher, which registers
 # `prior_sac` in rl-zoo3 and checks the skill library before training:
 #
@@ -18,7 +22,7 @@ sb3_extract/KitchenMKBL-v0:
   n_timesteps: !!float 3e6          # the paper's budget; pass -n for a shorter run
   policy: SkillPolicy
   env_wrapper:
-    - sb3_extract.envs.wrapper.SkillEnvWrapper:
+    - sb3_extract.SkillEnvWrapper:
         library: runs/demo/library
         gamma: 0.99                 # only for info["discounted_return"]; must equal `gamma` below with smdp: true
   gamma: 0.99                       # per skill decision (the authors' code); with smdp: true it is per env step
@@ -39,5 +43,5 @@ sb3_extract/KitchenMKBL-v0:
 # use a library pretrained on frames, e.g.
 #   env_wrapper:
 #     - sb3_extract.envs.pixels.KitchenPixelObservation: {width: 64, height: 64, frame_stack: 4}
-#     - sb3_extract.envs.wrapper.SkillEnvWrapper: {library: runs/demo-pixels/library, gamma: 0.99}
+#     - sb3_extract.SkillEnvWrapper: {library: runs/demo-pixels/library, gamma: 0.99}
 #   policy: CnnSkillPolicy

@@ -1,7 +1,11 @@
+# Default hyperparameters. This file ships inside the package (sb3_extract/zoo_configs/) and
+# `python -m sb3_extract.zoo` uses it when no -conf is given; zoo_configs/ of the repository holds the same file
+# to copy, edit and pass with -conf FILE.yml.
+#
 # rl-zoo3 hyperparameters of PriorSAC on the LIBERO-style, language-conditioned robosuite tasks (EXTRACT's second
 # benchmark, run on robosuite scenes that need no downloaded assets). See docs/libero.md for making the library:
 #
-#   python -m sb3_extract.zoo train --env sb3_extract/RobosuiteLiftLanguage-v0 -conf zoo_configs/prior_sac_libero.yml -n 100000 -f logs
+#   python -m sb3_extract.zoo train --env sb3_extract/RobosuiteLiftLanguage-v0 -n 100000 -f logs
 #   python -m sb3_extract.zoo enjoy --env sb3_extract/RobosuiteLiftLanguage-v0 -f logs --no-render
 #
 # Observations are {"image": (6, 84, 84) uint8 agentview, 2 stacked frames; "state": 19-d; "language": 384-d
@@ -16,7 +20,7 @@ sb3_extract/RobosuiteLiftLanguage-v0:
   n_timesteps: !!float 1e6
   policy: MultiInputSkillPolicy
   env_wrapper:
-    - sb3_extract.envs.wrapper.SkillEnvWrapper:
+    - sb3_extract.SkillEnvWrapper:
         library: runs/robosuite-lift/finetune/library
         gamma: 0.99                 # must equal `gamma` below (semi-MDP discounting)
         cond_key: language          # the Dict observation key holding the instruction embedding
@@ -37,7 +41,7 @@ sb3_extract/RobosuiteStackLanguage-v0:
   n_timesteps: !!float 1e6
   policy: MultiInputSkillPolicy
   env_wrapper:
-    - sb3_extract.envs.wrapper.SkillEnvWrapper:
+    - sb3_extract.SkillEnvWrapper:
         library: runs/robosuite-stack/finetune/library
         gamma: 0.99
         cond_key: language

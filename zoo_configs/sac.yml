@@ -1,3 +1,7 @@
+# Default hyperparameters. This file ships inside the package (sb3_extract/zoo_configs/) and
+# `python -m sb3_extract.zoo` uses it when no -conf is given; zoo_configs/ of the repository holds the same file
+# to copy, edit and pass with -conf FILE.yml.
+#
 # rl-zoo3 hyperparameters of the flat SAC baseline on the same kitchen target task (no skills, 9-d joint
 # velocity actions at every step). n_timesteps and all step counts are environment steps here.
 #
