@@ -13,8 +13,9 @@ What it adds on top:
   holds the same files to copy, edit and pass with ``-conf``;
 * before anything is trained or loaded, the ``SkillEnvWrapper`` entries of ``env_wrapper`` are checked: the skill
   library must exist, load, and fit the env (action space, observation spec), and its ``gamma`` must equal the
-  algorithm's under semi-MDP discounting. A bad entry ends the command with one ``error:`` line (exit status 2)
-  naming the config, the entry and what to do, instead of a traceback from inside a vectorised env.
+  algorithm's under semi-MDP discounting; ``normalize`` must leave the observations raw (the priors were fitted on
+  them). A bad entry ends the command with one ``error:`` line (exit status 2) naming the config, the entry and
+  what to do, instead of a traceback from inside a vectorised env.
 
 rl-zoo3 builds each env as ``wrapper(Monitor(gym.make(env_id)))`` (``make_vec_env`` puts ``Monitor`` inside
 ``wrapper_class``), so ``Monitor`` sees the low-level steps and the logged episode lengths and returns are in
@@ -32,6 +33,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import os
 import sys
@@ -52,6 +54,7 @@ __all__ = [
     "ALGO",
     "ZooConfigError",
     "check_env_wrappers",
+    "check_normalize",
     "convert_prior_sac_params",
     "main",
     "read_zoo_hyperparams",
@@ -336,6 +339,34 @@ def check_env_wrappers(
 # --------------------------------------------------------------------------------------------------------------
 
 
+def check_normalize(hyperparams: dict[str, Any], algo: str = ALGO, source: str = "the zoo config") -> None:
+    """Refuse an rl-zoo3 ``normalize`` entry that would normalise prior_sac's observations (VecNormalize's default).
+
+    The skill library's priors were fitted on raw observations (see
+    :func:`~sb3_extract.algos.prior_sac.prior_sac.refuse_normalized_observations`); ``normalize:
+    "{'norm_obs': False, 'norm_reward': True}"`` is fine. An entry that is not a literal (rl-zoo3 ``eval``-s the
+    string) is left to PriorSAC's own check.
+
+    :raises ZooConfigError: for ``normalize: true`` or ``norm_obs`` not set to false
+    """
+    normalize = hyperparams.get("normalize", False)
+    if algo != ALGO or not normalize:
+        return
+    if isinstance(normalize, str):
+        try:
+            normalize = ast.literal_eval(normalize)
+        except (ValueError, SyntaxError):
+            return
+    norm_obs = normalize.get("norm_obs", True) if isinstance(normalize, dict) else bool(normalize)
+    if norm_obs:
+        raise ZooConfigError(
+            f"{source}: `normalize: {hyperparams['normalize']}` would normalise the observations, but the skill "
+            "library's priors (which prior_sac's policy starts from and is regularised toward) were fitted on raw "
+            "observations. Remove `normalize`, or normalise rewards only: normalize: \"{'norm_obs': False, "
+            "'norm_reward': True}\""
+        )
+
+
 def _store_dict(values: list[str]) -> dict[str, Any]:
     # rl-zoo3's StoreDict: key:python-expression
     from rl_zoo3.utils import StoreDict
@@ -381,6 +412,7 @@ def _preflight_train(known: argparse.Namespace, algo: str) -> None:
     env_kwargs = dict(hyperparams.get("env_kwargs") or {})
     if known.env_kwargs:
         env_kwargs = _store_dict(known.env_kwargs)  # rl-zoo3: the command line replaces the config's
+    check_normalize(hyperparams, algo, source=f"zoo config {known.conf_file}, entry {known.env!r}")
     check_env_wrappers(known.env, hyperparams, env_kwargs, algo, source=f"zoo config {known.conf_file}")
 
 

@@ -108,6 +108,22 @@ def test_gamma_mismatch(kitchen_library, tmp_path, capsys):
     assert "gamma=0.99 but prior_sac has gamma=0.95" in capsys.readouterr().err
 
 
+def test_normalize_observations_refused(kitchen_library, tmp_path, capsys):
+    # rl-zoo3's `normalize: true` is VecNormalize(norm_obs=True): the priors would get normalised observations
+    conf = write_config(tmp_path / "prior_sac.yml", kitchen_library, normalize=True)
+    rc = zoo.main(["train", "--env", ENV_ID, "-conf", str(conf), "-n", "100", "-f", str(tmp_path / "logs")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "would normalise the observations" in err and "'norm_obs': False" in err and str(conf) in err
+    assert not (tmp_path / "logs").exists()
+    for normalize in (True, "{'norm_obs': True}", "{'norm_reward': True}", {"norm_obs": True}):
+        with pytest.raises(zoo.ZooConfigError, match="fitted on raw"):
+            zoo.check_normalize({"normalize": normalize})
+    for normalize in (False, "{'norm_obs': False, 'norm_reward': True}", {"norm_obs": False}):
+        zoo.check_normalize({"normalize": normalize})  # rewards only: fine
+    zoo.check_normalize({"normalize": True}, algo="sac")  # other algorithms: rl-zoo3's business
+
+
 def test_enjoy_checks_the_saved_config(kitchen_library, tmp_path, capsys):
     # a run whose library has since been removed: enjoy names the saved config instead of failing in a worker
     stats = tmp_path / "logs" / "prior_sac" / f"{ENV_NAME}_1" / ENV_NAME

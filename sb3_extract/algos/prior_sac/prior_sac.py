@@ -23,7 +23,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import polyak_update, safe_mean, should_collect_more_steps
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
 
 from sb3_extract.algos.buffers import SKILL_STEPS_KEY, DictSkillReplayBuffer, SkillReplayBuffer, _SMDPDiscounts
 from sb3_extract.algos.losses import (
@@ -96,6 +96,28 @@ def warn_if_prior_saturated(logits: th.Tensor, max_range: float = 20.0) -> bool:
     return True
 
 
+def refuse_normalized_observations(env: GymEnv) -> None:
+    """
+    Raise a ``ValueError`` when ``env`` is (or wraps) a ``VecNormalize`` with ``norm_obs=True``.
+
+    The skill library's priors ``p_d(d|s)``, ``p_z(z|s,d)`` were fitted on the raw observations of the offline data,
+    the policy starts as a copy of them and the KL terms compare against them at every update: under normalised
+    observations both would see inputs they were never trained on, silently. ``norm_reward`` alone is harmless (the
+    critics alone see rewards).
+
+    :param env: the env given to ``PriorSAC`` (a ``VecEnv`` or a Gymnasium env, which cannot normalise)
+    :raises ValueError: with what to use instead
+    """
+    vec_normalize = unwrap_vec_normalize(env) if isinstance(env, VecEnv) else None
+    if vec_normalize is not None and vec_normalize.norm_obs:
+        raise ValueError(
+            "PriorSAC cannot use VecNormalize(norm_obs=True): the skill library's priors, which the policy starts from "
+            "and the KL terms compare against, were fitted on raw observations and would receive normalised ones. "
+            "Use VecNormalize(venv, norm_obs=False) (norm_reward=True is fine) or no VecNormalize; in an rl-zoo3 config "
+            "write normalize: \"{'norm_obs': False, 'norm_reward': True}\" instead of normalize: true."
+        )
+
+
 class PriorSAC(OffPolicyAlgorithm):
     """
     Prior-regularised hybrid SAC over skills (EXTRACT, Zhang et al., CoRL 2024, https://arxiv.org/abs/2406.17768),
@@ -103,7 +125,8 @@ class PriorSAC(OffPolicyAlgorithm):
     per skill as in MAPLE (Nasiriany et al. 2022, https://arxiv.org/abs/2110.03655).
 
     The env must be wrapped by :class:`~sb3_extract.envs.wrapper.SkillEnvWrapper`: its action is a skill ``d`` and
-    an argument ``z`` that the library's frozen decoder runs for ``tau`` low-level steps. The policy
+    an argument ``z`` that the library's frozen decoder runs for ``tau`` low-level steps. ``VecNormalize`` may
+    normalise rewards but not observations (see :func:`refuse_normalized_observations`). The policy
     ``pi(d, z | s) = pi_d(d|s) pi_z(z|s,d)`` starts as a copy of the priors ``p_d``, ``p_z``; with
     ``z_d ~ pi_z(.|s,d)`` sampled for every skill (``per_skill_args=True``) the soft value is the exact expectation
 
@@ -265,7 +288,9 @@ class PriorSAC(OffPolicyAlgorithm):
     # ------------------------------------------------------------------ set-up
     @staticmethod
     def _require_skill_env(env: GymEnv | str) -> None:
-        """Raise a ``ValueError`` unless every env is wrapped by ``SkillEnvWrapper`` (before SB3 sees its spaces)."""
+        """Raise a ``ValueError`` unless every env is wrapped by ``SkillEnvWrapper`` and none has its observations
+        normalised (before SB3 sees its spaces)."""
+        refuse_normalized_observations(env)
         if isinstance(env, VecEnv):
             wrapped = all(env.env_is_wrapped(SkillEnvWrapper))
         else:
