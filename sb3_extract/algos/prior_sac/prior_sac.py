@@ -96,7 +96,7 @@ def warn_if_prior_saturated(logits: th.Tensor, max_range: float = 20.0) -> bool:
     return True
 
 
-def refuse_normalized_observations(env: GymEnv) -> None:
+def refuse_normalized_observations(env: GymEnv | str) -> None:
     """
     Raise a ``ValueError`` when ``env`` is (or wraps) a ``VecNormalize`` with ``norm_obs=True``.
 
@@ -105,7 +105,7 @@ def refuse_normalized_observations(env: GymEnv) -> None:
     observations both would see inputs they were never trained on, silently. ``norm_reward`` alone is harmless (the
     critics alone see rewards).
 
-    :param env: the env given to ``PriorSAC`` (a ``VecEnv`` or a Gymnasium env, which cannot normalise)
+    :param env: the env given to ``PriorSAC`` (only a ``VecEnv`` can normalise)
     :raises ValueError: with what to use instead
     """
     vec_normalize = unwrap_vec_normalize(env) if isinstance(env, VecEnv) else None
