@@ -607,6 +607,9 @@ def sweep(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from sb3_extract._notices import quiet_entry_point
+
+    quiet_entry_point()  # gymnasium-robotics' Adroit reward notice, here and in the workers
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "report":
         parser = argparse.ArgumentParser(prog="run.py report", description="Plot and table of a finished sweep")

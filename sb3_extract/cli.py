@@ -19,6 +19,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
+from sb3_extract._notices import quiet_entry_point
 from sb3_extract.commands import load_commands
 
 
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 success, 2 bad input or usage)."""
+    quiet_entry_point()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

@@ -43,6 +43,8 @@ from typing import Any
 
 import yaml
 
+from sb3_extract._notices import quiet_entry_point
+
 ALGO = "prior_sac"
 COMMANDS = ("train", "enjoy", "optimize")
 #: the default hyperparameters, shipped as package data (``sb3_extract/zoo_configs/*.yml``, in the wheel too)
@@ -468,6 +470,7 @@ def _renders_to_window(env_id: str) -> bool:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``train``, ``enjoy`` or ``optimize``; return the exit status (2 for a bad command or config)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    quiet_entry_point()  # gymnasium-robotics' Adroit reward notice, and nothing else
     if not argv or argv[0] not in COMMANDS:
         print(f"usage: python -m sb3_extract.zoo {{{','.join(COMMANDS)}}} [rl-zoo3 arguments]\n{__doc__.split(chr(10))[0]}",
               file=sys.stderr)

@@ -28,6 +28,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_extract._notices import silence_if_requested
+
+silence_if_requested()  # sb3-extract's commands drop gymnasium-robotics' Adroit reward notice (printed at its import)
+
 try:  # the kitchen extra: gymnasium-robotics + mujoco
     import mujoco
     from gymnasium_robotics.envs.franka_kitchen.kitchen_env import (
