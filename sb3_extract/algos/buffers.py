@@ -57,7 +57,7 @@ class _SMDPDiscounts:
             if SKILL_STEPS_KEY not in info or DISCOUNTED_RETURN_KEY not in info:
                 raise ValueError(
                     f"Semi-MDP replay needs info['{SKILL_STEPS_KEY}'] and info['{DISCOUNTED_RETURN_KEY}'] from "
-                    "SkillEnvWrapper; wrap the env with sb3_extract.envs.wrapper.SkillEnvWrapper or pass smdp=False."
+                    "SkillEnvWrapper; wrap the env with sb3_extract.SkillEnvWrapper or pass smdp=False."
                 )
             tau = int(info[SKILL_STEPS_KEY])
             if tau < 1:

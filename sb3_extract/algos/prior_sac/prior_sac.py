@@ -297,7 +297,7 @@ class PriorSAC(OffPolicyAlgorithm):
             wrapped = isinstance(env, gym.Env) and is_wrapped(env, SkillEnvWrapper)
         if not wrapped:
             raise ValueError(
-                "PriorSAC needs an env wrapped by sb3_extract.envs.wrapper.SkillEnvWrapper (skill actions), e.g. "
+                "PriorSAC needs an env wrapped by sb3_extract.SkillEnvWrapper (skill actions), e.g. "
                 "SkillEnvWrapper(Monitor(gym.make(...)), library) or make_vec_env(..., wrapper_class=SkillEnvWrapper, "
                 f"wrapper_kwargs=dict(library=path)); got {env}"
             )
