@@ -1,27 +1,28 @@
 """Our commands drop gymnasium-robotics' Adroit reward notice (printed at its import), and nothing else."""
 
 import importlib.metadata
+import os
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import pytest
 import yaml
 
-from sb3_extract._notices import ADROIT_NOTICE_START
+from sb3_extract._notices import ADROIT_NOTICE_START, ENV_VAR
 
 pytest.importorskip("gymnasium_robotics")
 farama_notifications = pytest.importorskip("farama_notifications")
 
-ROOT = Path(__file__).resolve().parent.parent
 ROBOTICS_VERSION = importlib.metadata.version("gymnasium-robotics")
 NOTICE = farama_notifications.notifications.get("gymnasium_robotics", {}).get(ROBOTICS_VERSION)
 
 
-def run_python(script: str, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run_python(script: str, *args: str) -> subprocess.CompletedProcess:
+    # a fresh process, without the variable an entry point run in this one (zoo.main in other tests) has set
+    env = {key: value for key, value in os.environ.items() if key != ENV_VAR}
     return subprocess.run([sys.executable, "-c", textwrap.dedent(script), *args], capture_output=True, text=True,
-                          timeout=300, cwd=cwd)
+                          timeout=300, env=env)
 
 
 IMPORT_THE_KITCHEN = """
