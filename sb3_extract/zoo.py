@@ -7,13 +7,15 @@ This module adds ``prior_sac`` to those three dicts, then hands the command line
 
 What it adds on top:
 
-* ``--algo`` defaults to ``prior_sac``, and ``-conf`` to the first of ``zoo_configs/<algo>.yml`` and
-  ``zoo_configs/<algo>_*.yml`` of this repository with an entry for ``--env`` (rl-zoo3's own files know nothing of
-  our envs);
+* ``--algo`` defaults to ``prior_sac``, and ``-conf`` to the first of ``<algo>.yml`` and ``<algo>_*.yml`` with an
+  entry for ``--env`` among the default hyperparameters that ship inside the package (:data:`CONFIG_DIR`,
+  ``sb3_extract/zoo_configs/``; rl-zoo3's own files know nothing of our envs). ``zoo_configs/`` of the repository
+  holds the same files to copy, edit and pass with ``-conf``;
 * before anything is trained or loaded, the ``SkillEnvWrapper`` entries of ``env_wrapper`` are checked: the skill
   library must exist, load, and fit the env (action space, observation spec), and its ``gamma`` must equal the
-  algorithm's under semi-MDP discounting. A bad entry ends the command with one ``error:`` line (exit status 2)
-  naming the config, the entry and what to do, instead of a traceback from inside a vectorised env.
+  algorithm's under semi-MDP discounting; ``normalize`` must leave the observations raw (the priors were fitted on
+  them). A bad entry ends the command with one ``error:`` line (exit status 2) naming the config, the entry and
+  what to do, instead of a traceback from inside a vectorised env.
 
 rl-zoo3 builds each env as ``wrapper(Monitor(gym.make(env_id)))`` (``make_vec_env`` puts ``Monitor`` inside
 ``wrapper_class``), so ``Monitor`` sees the low-level steps and the logged episode lengths and returns are in
@@ -31,6 +33,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import os
 import sys
@@ -40,10 +43,12 @@ from typing import Any
 
 import yaml
 
+from sb3_extract._notices import quiet_entry_point
+
 ALGO = "prior_sac"
 COMMANDS = ("train", "enjoy", "optimize")
-#: ``zoo_configs/`` of the source tree (present in a clone / editable install)
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "zoo_configs"
+#: the default hyperparameters, shipped as package data (``sb3_extract/zoo_configs/*.yml``, in the wheel too)
+CONFIG_DIR = Path(__file__).resolve().parent / "zoo_configs"
 #: hidden sizes of the critics for the sampler's ``net_arch`` choice
 NET_ARCHS: dict[str, list[int]] = {"small": [64, 64], "medium": [256, 256], "big": [400, 300]}
 
@@ -51,6 +56,7 @@ __all__ = [
     "ALGO",
     "ZooConfigError",
     "check_env_wrappers",
+    "check_normalize",
     "convert_prior_sac_params",
     "main",
     "read_zoo_hyperparams",
@@ -278,7 +284,7 @@ def check_env_wrappers(
     entries = _wrapper_entries(hyperparams)
     classes = [_import(name) for name, _ in entries]
     skill_entries = [i for i, cls in enumerate(classes) if isinstance(cls, type) and issubclass(cls, SkillEnvWrapper)]
-    example = "env_wrapper:\n  - sb3_extract.envs.wrapper.SkillEnvWrapper:\n      library: runs/demo/library"
+    example = "env_wrapper:\n  - sb3_extract.SkillEnvWrapper:\n      library: runs/demo/library"
     if algo == ALGO and not skill_entries:
         raise ZooConfigError(f"{where}: prior_sac needs the env wrapped by SkillEnvWrapper; add\n{example}")
     libraries = []
@@ -335,6 +341,34 @@ def check_env_wrappers(
 # --------------------------------------------------------------------------------------------------------------
 
 
+def check_normalize(hyperparams: dict[str, Any], algo: str = ALGO, source: str = "the zoo config") -> None:
+    """Refuse an rl-zoo3 ``normalize`` entry that would normalise prior_sac's observations (VecNormalize's default).
+
+    The skill library's priors were fitted on raw observations (see
+    :func:`~sb3_extract.algos.prior_sac.prior_sac.refuse_normalized_observations`); ``normalize:
+    "{'norm_obs': False, 'norm_reward': True}"`` is fine. An entry that is not a literal (rl-zoo3 ``eval``-s the
+    string) is left to PriorSAC's own check.
+
+    :raises ZooConfigError: for ``normalize: true`` or ``norm_obs`` not set to false
+    """
+    normalize = hyperparams.get("normalize", False)
+    if algo != ALGO or not normalize:
+        return
+    if isinstance(normalize, str):
+        try:
+            normalize = ast.literal_eval(normalize)
+        except (ValueError, SyntaxError):
+            return
+    norm_obs = normalize.get("norm_obs", True) if isinstance(normalize, dict) else bool(normalize)
+    if norm_obs:
+        raise ZooConfigError(
+            f"{source}: `normalize: {hyperparams['normalize']}` would normalise the observations, but the skill "
+            "library's priors (which prior_sac's policy starts from and is regularised toward) were fitted on raw "
+            "observations. Remove `normalize`, or normalise rewards only: normalize: \"{'norm_obs': False, "
+            "'norm_reward': True}\""
+        )
+
+
 def _store_dict(values: list[str]) -> dict[str, Any]:
     # rl-zoo3's StoreDict: key:python-expression
     from rl_zoo3.utils import StoreDict
@@ -363,7 +397,7 @@ def _known_args(rest: list[str], command: str) -> argparse.Namespace:
 
 
 def _default_conf(algo: str, env_id: str) -> str | None:
-    """``zoo_configs/<algo>.yml``, else the first ``zoo_configs/<algo>_*.yml``, that has an entry for ``env_id``."""
+    """The packaged ``<algo>.yml``, else the first packaged ``<algo>_*.yml``, that has an entry for ``env_id``."""
     candidates = [CONFIG_DIR / f"{algo}.yml", *sorted(CONFIG_DIR.glob(f"{algo}_*.yml"))]
     for conf in candidates:
         if conf.is_file():
@@ -380,6 +414,7 @@ def _preflight_train(known: argparse.Namespace, algo: str) -> None:
     env_kwargs = dict(hyperparams.get("env_kwargs") or {})
     if known.env_kwargs:
         env_kwargs = _store_dict(known.env_kwargs)  # rl-zoo3: the command line replaces the config's
+    check_normalize(hyperparams, algo, source=f"zoo config {known.conf_file}, entry {known.env!r}")
     check_env_wrappers(known.env, hyperparams, env_kwargs, algo, source=f"zoo config {known.conf_file}")
 
 
@@ -435,6 +470,7 @@ def _renders_to_window(env_id: str) -> bool:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``train``, ``enjoy`` or ``optimize``; return the exit status (2 for a bad command or config)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    quiet_entry_point()  # gymnasium-robotics' Adroit reward notice, and nothing else
     if not argv or argv[0] not in COMMANDS:
         print(f"usage: python -m sb3_extract.zoo {{{','.join(COMMANDS)}}} [rl-zoo3 arguments]\n{__doc__.split(chr(10))[0]}",
               file=sys.stderr)
@@ -463,11 +499,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 known.conf_file = _default_conf(known.algo, known.env)
                 if known.conf_file is not None:
                     rest = ["-conf", known.conf_file, *rest]
+                    print(f"note: no -conf given: using the default hyperparameters in {known.conf_file} "
+                          "(copy the file, edit it and pass -conf FILE.yml to change them)", file=sys.stderr)
             if known.conf_file is not None:
                 _preflight_train(known, known.algo)
             elif known.algo == ALGO:
                 raise ZooConfigError(
-                    f"No zoo config for prior_sac on {known.env}: pass -conf FILE.yml (see zoo_configs/prior_sac.yml)"
+                    f"No zoo config for prior_sac on {known.env}: pass -conf FILE.yml (see {CONFIG_DIR / 'prior_sac.yml'})"
                 )
     except ZooConfigError as error:
         print(f"error: {error}", file=sys.stderr)
