@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from sb3_extract.offline import ClusterConfig, Trajectory, TrajectoryDataset, embed_dataset, extract_skills
-from sb3_extract.offline.embed import R3MEmbedder, resnet, save_r3m_checkpoint
+from sb3_extract.offline.backbones import R3MEmbedder, resnet, save_r3m_checkpoint
 
 
 def _sync(device: torch.device) -> None:

@@ -28,12 +28,20 @@ saves its model and replay buffer (``<out>/cache/runs/<method>/seed<k>/``), so a
 last evaluation (the episode in progress is dropped). Shared artifacts are built once, in the parent process, and
 cached under ``<out>/cache``: the dataset, the EXTRACT extraction and the EXTRACT and SPiRL libraries.
 
+Ablations: a config's ``variants`` section adds methods that are a built-in method's section with some keys merged
+over it (``extract_kl_sum: {base: extract, algo: {kl_reduction: sum}}``); ``base_config: kitchen.yaml`` takes the
+other sections from another file, and ``--table ablations`` writes ``<out>/ablations.csv`` (and ``report --table``
+its plot and table). Variants that keep their base's ``pretrain``, ``cluster`` and ``embedder`` reuse its library::
+
+    python benchmarks/run.py --config benchmarks/configs/ablations.yaml --table ablations \\
+        --methods extract_kl_sum,extract_smdp --seeds 0 --env-steps 150000
+
 ``report`` writes ``<out>/kitchen.png`` (mean +- std over seeds vs env steps, deterministic and stochastic panels)
 and ``<out>/kitchen.md`` (returns at 100k/300k/1M env steps, env steps to reach returns 1, 2, 3, training
 wall-clock and env steps/s).
 
-This file is the command line; the harness is the package beside it: ``harness/config.py`` (methods, YAML, budgets),
-``harness/sweep.py`` (shared stages, then the runs), ``harness/evaluation.py`` (one resumable run),
+This file is the command line; the harness is the package beside it: ``harness/config.py`` (methods, variants, YAML,
+budgets), ``harness/sweep.py`` (shared stages, then the runs), ``harness/evaluation.py`` (one resumable run),
 ``harness/results.py`` (the CSV) and ``harness/report.py`` (plot and table).
 """
 
@@ -49,18 +57,22 @@ for path in (REPO, BENCHMARKS):  # `python benchmarks/run.py` from a checkout wi
     if str(path) not in sys.path:
         sys.path.insert(0, str(path))
 
-from harness.config import DEFAULT_CONFIG, METHODS  # noqa: E402
+from harness.config import DEFAULT_CONFIG, METHODS, TASK  # noqa: E402
 from harness.report import write_report  # noqa: E402
 from harness.sweep import sweep  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
+    from sb3_extract._notices import quiet_entry_point
+
+    quiet_entry_point()  # gymnasium-robotics' Adroit reward notice, here and in the workers
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "report":
         parser = argparse.ArgumentParser(prog="run.py report", description="Plot and table of a finished sweep")
-        parser.add_argument("--out", default="benchmarks/results", help="results folder holding kitchen.csv")
+        parser.add_argument("--out", default="benchmarks/results", help="results folder holding <table>.csv")
+        parser.add_argument("--table", default=TASK, help="results table name (<table>.csv; e.g. ablations)")
         args = parser.parse_args(argv[1:])
-        png, md = write_report(Path(args.out))
+        png, md = write_report(Path(args.out), args.table)
         print(f"wrote {png} and {md}")
         return 0
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
@@ -74,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation and policy mode")
     parser.add_argument("--dataset", default=None, help="kitchen Minari dataset folder (default: generate one)")
     parser.add_argument("--out", default="benchmarks/results", help="results folder (CSV, plot, table, cache/)")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML settings of the methods")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML settings of the methods (and variants)")
+    parser.add_argument("--table", default=TASK, help="name of the results table: <out>/<table>.csv, .md, .png")
     parser.add_argument("--jobs", type=int, default=2, help="runs at a time (processes)")
     parser.add_argument("--time-limit-min", type=float, default=0.0,
                         help="do not start a training chunk that would end after this many minutes (0: no limit)")

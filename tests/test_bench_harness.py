@@ -40,7 +40,7 @@ def _load_script(name: str):
 
 
 _load_script("run.py")  # the command line; it puts benchmarks/ on sys.path for the harness package beside it
-from harness.config import load_config, milestones, parse_budgets  # noqa: E402
+from harness.config import builtin, load_config, milestones, parse_budgets  # noqa: E402
 from harness.evaluation import run_one  # noqa: E402
 from harness.report import report_table, write_report  # noqa: E402
 from harness.results import append_row, finished, read_rows  # noqa: E402
@@ -101,6 +101,14 @@ def test_closed_loop_variants_derive_from_their_base_section(tmp_path):
 def _run(*args: str) -> str:
     env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
     proc = subprocess.run([sys.executable, str(RUN), *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc.stdout
+
+
+def _run_script(name: str, *args: str) -> str:
+    env = {**os.environ, "MUJOCO_GL": "egl", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / name), *args], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return proc.stdout
 
@@ -289,6 +297,65 @@ def test_oracle_is_a_ceiling_line_in_the_report(tmp_path):
     assert set(cells[6:]) == {"-"}
     write_report(tmp_path)
     assert "| oracle | 2 |" in (tmp_path / "kitchen.md").read_text()
+
+
+def test_variants_merge_over_their_base_and_are_checked(tmp_path):
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    path = tmp_path / "ablations.yaml"
+    path.write_text("base_config: base.yaml\nenv: {gamma: 0.9}\nvariants:\n"
+                    "  kl_sum: {base: extract, algo: {kl_reduction: sum}}\n"
+                    "  thr: {base: extract, wrapper: {progress_threshold: 0.5}}\n")
+    config = load_config(path)
+    base = load_config(tmp_path / "base.yaml")
+    assert config["variants"] == {"kl_sum": "extract", "thr": "extract"}
+    assert config["env"] == {**base["env"], "gamma": 0.9}  # this file's keys on top of the base file's
+    assert config["kl_sum"]["algo"] == {**base["extract"]["algo"], "kl_reduction": "sum"}  # one argument changed
+    assert config["kl_sum"]["pretrain"] == base["extract"]["pretrain"]
+    assert config["thr"]["wrapper"] == {"progress_threshold": 0.5} and "wrapper" not in config["extract"]
+    assert builtin(config, "thr") == "extract" and builtin(config, "sac") == "sac"
+    for bad, message in (("  x: {base: nope}", "needs base"), ("  sac: {base: extract}", "taken by a built-in"),
+                         ("  x: {base: sac, pretrain: {epochs: 1}}", "unknown keys")):
+        path.write_text(f"base_config: base.yaml\nvariants:\n{bad}\n")
+        with pytest.raises(ValueError, match=message):
+            load_config(path)
+
+
+def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    config = tmp_path / "ablations.yaml"
+    config.write_text("base_config: base.yaml\nvariants:\n  thr: {base: extract, wrapper: {max_skill_len: 2}}\n")
+    out = tmp_path / "results"
+    _run("--methods", "extract,thr", "--env-steps", "40", "--seeds", "0", "--eval-every", "40", "--eval-episodes", "1",
+         "--jobs", "1", "--out", str(out), "--config", str(config), "--table", "ablations")
+    assert not (out / "kitchen.csv").exists()
+    rows = _rows(out / "ablations.csv")
+    assert sorted((r["method"], int(r["env_steps"])) for r in rows) == [("extract", 0), ("extract", 40), ("thr", 0),
+                                                                         ("thr", 40)]
+    assert len(list((out / "cache").glob("library_*"))) == 1  # the variant reuses its base's library
+    # the wrapper's keyword arguments reach it: skills cut at 2 steps make many more decisions in the same env steps
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    decisions = {m: load_from_pkl(next((out / "cache" / "runs" / m / "seed0").glob("buffer_*.pkl"))).size()
+                 for m in ("extract", "thr")}
+    assert decisions["thr"] >= 20 and decisions["thr"] > 2 * decisions["extract"], decisions
+    write_report(out, "ablations")
+    assert "| thr | 1 |" in (out / "ablations.md").read_text()
+
+    # policy_trace.py on the trained model: one record per decision, grouped by stage
+    trace = _load_script("policy_trace.py")
+    run_dir = out / "cache" / "runs" / "extract" / "seed0"
+    log = _run_script("policy_trace.py", "--model", str(next(run_dir.glob("model_*.zip"))), "--library",
+                      str(next((out / "cache").glob("library_*/final_library"))), "--episodes", "2",
+                      "--max-episode-steps", "12", "--json", str(tmp_path / "trace.json"))
+    import json
+
+    saved = json.loads((tmp_path / "trace.json").read_text())
+    assert saved["summary"]["episodes"] == 2 and '"stages"' in log
+    for episode in saved["episodes"]:
+        assert sum(d["steps"] for d in episode["decisions"]) == 12  # the time limit, in env steps
+        assert all(1 <= d["steps"] <= 10 and len(d["q"]) == 2 and 0 < d["pi"] <= 1 for d in episode["decisions"])
+    stage0 = trace.summarise(saved["episodes"], 2)["stages"][0]
+    assert stage0["decisions"] == sum(len(e["decisions"]) for e in saved["episodes"])
 
 
 def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):

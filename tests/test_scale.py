@@ -106,7 +106,9 @@ def _tiny_kitchen_config(tmp_path: Path) -> Path:
     library = make_tiny_library(env.observation_space, env.action_space, n_skills=3, max_len=10, use_progress=False)
     env.close()
     path = library.save(tmp_path / "library")
-    table = yaml.safe_load((REPO / "zoo_configs" / "prior_sac.yml").read_text())
+    from sb3_extract.zoo import CONFIG_DIR  # the packaged defaults
+
+    table = yaml.safe_load((CONFIG_DIR / "prior_sac.yml").read_text())
     entry = table[KITCHEN]
     entry["env_wrapper"][0]["sb3_extract.SkillEnvWrapper"]["library"] = str(path)
     entry.update(learning_starts=10, batch_size=16, buffer_size=1000, policy_kwargs="dict(net_arch=[32, 32])")

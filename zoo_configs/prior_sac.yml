@@ -1,3 +1,7 @@
+# Default hyperparameters. This file ships inside the package (sb3_extract/zoo_configs/) and
+# `python -m sb3_extract.zoo` uses it when no -conf is given; zoo_configs/ of the repository holds the same file
+# to copy, edit and pass with -conf FILE.yml.
+#
 # rl-zoo3 hyperparameters of PriorSAC (EXTRACT's skill-based SAC). Run with the launcher, which registers
 # `prior_sac` in rl-zoo3 and checks the skill library before training:
 #

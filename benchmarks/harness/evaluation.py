@@ -13,12 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from harness.config import SKILL_METHODS, STATE_FORMAT, milestones, short_hash
+from harness.config import SKILL_METHODS, STATE_FORMAT, builtin, milestones, short_hash
 from harness.results import append_row, finished
 
 
-def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: int) -> Any:
-    """A one-env ``DummyVecEnv`` of the kitchen target task with ``Monitor``; skill methods get ``SkillEnvWrapper``."""
+def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: int,
+             wrapper: dict[str, Any] | None = None) -> Any:
+    """A one-env ``DummyVecEnv`` of the kitchen target task with ``Monitor``; skill methods get ``SkillEnvWrapper``
+    (with the section's ``wrapper`` keyword arguments, e.g. ``progress_threshold``)."""
     from stable_baselines3.common.env_util import make_vec_env
 
     import sb3_extract
@@ -31,7 +33,7 @@ def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: in
         seed=seed,
         env_kwargs={"max_episode_steps": int(env_cfg["max_episode_steps"])},
         wrapper_class=SkillEnvWrapper if skill else None,
-        wrapper_kwargs={"library": library, "gamma": float(env_cfg["gamma"])} if skill else None,
+        wrapper_kwargs={"library": library, "gamma": float(env_cfg["gamma"]), **(wrapper or {})} if skill else None,
     )
 
 
@@ -49,18 +51,19 @@ def build_model(method: str, env: Any, config: dict[str, Any], seed: int, datase
     """A fresh model of ``method`` (BC+SAC: cloned on the dataset first) and extra info to keep in the run state."""
     gamma = float(config["env"]["gamma"])
     kwargs = {"seed": seed, "device": "cpu", "verbose": 0, "gamma": gamma, **config[method].get("algo", {})}
-    if method in SKILL_METHODS:
+    kind = builtin(config, method)
+    if kind in SKILL_METHODS:
         from sb3_extract.algos import PriorSAC
 
         return PriorSAC("SkillPolicy", env, **kwargs), {}
-    if method == "sac":
+    if kind == "sac":
         from stable_baselines3 import SAC
 
         return SAC("MlpPolicy", env, **kwargs), {}
     from sb3_extract.baselines.bc import BCConfig, dataset_pairs, make_bc_sac
     from sb3_extract.offline.datasets import load_minari
 
-    bc_config = BCConfig.from_dict({"seed": seed, **config["bc_sac"].get("bc", {})})
+    bc_config = BCConfig.from_dict({"seed": seed, **config[method].get("bc", {})})
     start = time.perf_counter()
     observations, actions = dataset_pairs(load_minari(dataset_path))
     model, metrics = make_bc_sac(env, observations, actions, bc_config, **kwargs)
@@ -182,8 +185,9 @@ def _train_and_evaluate(task: dict[str, Any], method: str, seed: int, config: di
     todo = [m for m in points if m not in finished(csv_path, method, seed)]  # re-read: another process may have run
     if not todo:
         return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
-    train_env = make_env(method, task.get("library"), config["env"], seed)
-    eval_env = make_env(method, task.get("library"), config["env"], 10_000 + seed)
+    kind, wrapper = builtin(config, method), config[method].get("wrapper")
+    train_env = make_env(kind, task.get("library"), config["env"], seed, wrapper)
+    eval_env = make_env(kind, task.get("library"), config["env"], 10_000 + seed, wrapper)
     try:
         return _run_milestones(task, method, seed, config, csv_path, run_dir, points, todo, tag, identity,
                                train_env, eval_env)
@@ -197,7 +201,7 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
                     eval_env: Any) -> str:
     """Load or build the model, then train to each milestone, checkpoint and evaluate."""
     state_path = run_dir / "state.json"
-    algo = _algo_class(method)
+    algo = _algo_class(builtin(config, method))
     if state_path.exists():
         state = json.loads(state_path.read_text())
         if state.get("config") != identity:

@@ -1,5 +1,5 @@
-"""The report of a sweep: ``<out>/kitchen.png`` (mean +- std over seeds vs env steps, deterministic and stochastic
-panels) and ``<out>/kitchen.md`` (returns at 100k/300k/1M env steps, env steps to reach returns 1, 2, 3, training
+"""The report of a sweep: ``<out>/<table>.png`` (mean +- std over seeds vs env steps, deterministic and stochastic
+panels) and ``<out>/<table>.md`` (returns at 100k/300k/1M env steps, env steps to reach returns 1, 2, 3, training
 wall-clock and env steps/s), both from the results CSV."""
 
 from __future__ import annotations
@@ -66,14 +66,14 @@ def report_table(rows: list[dict[str, str]], column: str) -> list[str]:
     return lines
 
 
-def write_report(out: Path) -> tuple[Path, Path]:
-    """Plot and markdown table of ``<out>/kitchen.csv`` (each written to a temporary name, then renamed)."""
+def write_report(out: Path, table: str = TASK) -> tuple[Path, Path]:
+    """Plot and markdown table of ``<out>/<table>.csv`` (each written to a temporary name, then renamed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    csv_path = out / f"{TASK}.csv"
+    csv_path = out / f"{table}.csv"
     rows = read_rows(csv_path)
     if not rows:
         raise FileNotFoundError(f"No results in {csv_path}: run the sweep first (python benchmarks/run.py --methods ...)")
@@ -98,8 +98,8 @@ def write_report(out: Path) -> tuple[Path, Path]:
     axes[0].set_ylim(-0.1, 4.1)
     axes[0].set_ylabel("return (subtasks done, max 4): mean +- std over seeds")
     fig.tight_layout()
-    png = out / f"{TASK}.png"
-    tmp_png = out / f".{TASK}.png.tmp"
+    png = out / f"{table}.png"
+    tmp_png = out / f".{table}.png.tmp"
     fig.savefig(tmp_png, format="png", dpi=110)
     plt.close(fig)
     os.replace(tmp_png, png)
@@ -109,9 +109,9 @@ def write_report(out: Path) -> tuple[Path, Path]:
              "undiscounted return; steps to a return: first evaluation whose seed-mean reaches it ('> N': not "
              "within the N env steps run, a lower bound). Training time excludes evaluations and offline stages.", "",
              "## Deterministic policy", "", *report_table(rows, "return"), "",
-             "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({TASK}.png)", ""]
-    md = out / f"{TASK}.md"
-    tmp_md = out / f".{TASK}.md.tmp"
+             "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({table}.png)", ""]
+    md = out / f"{table}.md"
+    tmp_md = out / f".{table}.md.tmp"
     tmp_md.write_text("\n".join(lines))
     os.replace(tmp_md, md)
     return png, md

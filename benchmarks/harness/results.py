@@ -1,5 +1,5 @@
-"""The results CSV of the harness (``<out>/kitchen.csv``): one row per evaluation, appended under a lock by every run
-and read back by the sweep (to skip finished milestones) and the report."""
+"""The results CSV of the harness (``<out>/<table>.csv``): one row per evaluation, appended under a lock by every
+run and read back by the sweep (to skip finished milestones) and the report."""
 
 from __future__ import annotations
 

@@ -14,11 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from harness.config import CLOSED_LOOP, METHODS, SKILL_METHODS, TASK, load_config, parse_budgets, short_hash
+from harness.config import CLOSED_LOOP, METHODS, SKILL_METHODS, builtin, load_config, parse_budgets, short_hash
 from harness.evaluation import run_one
 
 
-# ---------------------------------------------------------------------------------------------------- shared stages
 def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None) -> Path:
     """The dataset folder: ``--dataset`` if given, else a scripted dataset generated once under the cache."""
     from sb3_extract.envs import kitchen_data
@@ -67,7 +66,7 @@ def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
     pretrain = _pretrain_config(section)
     key = short_hash([str(dataset_path.resolve()), embedder_name, cluster.to_dict()])
-    run_dir = cache / f"library_{method}_{short_hash([key, pretrain.to_dict()])}"
+    run_dir = cache / f"library_{builtin(config, method)}_{short_hash([key, pretrain.to_dict()])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     dataset = load_minari(dataset_path)
@@ -99,7 +98,7 @@ def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any],
         raise ValueError(f"spirl.pretrain.max_len ({pretrain.model.max_len}) must equal spirl.horizon ({horizon})")
     # one skill: the skill prior's loss is identically 0, so its settings are not part of the library's identity
     key = {k: v for k, v in pretrain.to_dict().items() if k != "skill_prior_smoothing"}
-    run_dir = cache / f"library_{method}_{short_hash([str(dataset_path.resolve()), horizon, key])}"
+    run_dir = cache / f"library_{builtin(config, method)}_{short_hash([str(dataset_path.resolve()), horizon, key])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     print(f"pretraining the {method} library (H={horizon}) in {run_dir}", flush=True)
@@ -110,18 +109,21 @@ def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any],
     return _finish_library(run_dir, library)
 
 
-# ---------------------------------------------------------------------------------------------------- the sweep
 def sweep(args: argparse.Namespace) -> int:
-    """Build the shared artifacts, then run every ``(method, seed)`` of ``args`` (``run.py``'s flags); exit status."""
+    """Build the shared artifacts, then run every ``(method, seed)`` of ``args`` (``run.py``'s flags); the exit status."""
+    config = load_config(args.config)
+    known = (*METHODS, *config["variants"])
     methods = [m for m in args.methods.split(",") if m]
-    bad = [m for m in methods if m not in METHODS]
+    bad = [m for m in methods if m not in known]
     if bad or not methods:
-        raise ValueError(f"--methods takes a comma-separated subset of {METHODS}, got {args.methods!r}")
+        raise ValueError(f"--methods takes a comma-separated subset of {known} (the built-in methods and the "
+                         f"config's variants), got {args.methods!r}")
     seeds = [int(s) for s in args.seeds.split(",") if s != ""]
     if args.eval_every <= 0 or args.eval_episodes <= 0:
         raise ValueError("--eval-every and --eval-episodes must be positive")
-    budgets = parse_budgets(args.env_steps, args.budget, methods)
-    config = load_config(args.config)
+    if not args.table.isidentifier():
+        raise ValueError(f"--table names the results files (<table>.csv): use letters, digits and _, got {args.table!r}")
+    budgets = parse_budgets(args.env_steps, args.budget, methods, known)
     import torch as th
 
     th.set_num_threads(1)  # one core per process (the offline stages run here, the runs in --jobs workers)
@@ -133,11 +135,12 @@ def sweep(args: argparse.Namespace) -> int:
     deadline = time.time() + 60 * args.time_limit_min if args.time_limit_min else 0.0
 
     # shared artifacts first, once, in this process (flat SAC and the oracle need no data)
-    needs_data = any(m in SKILL_METHODS or m == "bc_sac" for m in methods)
-    dataset_path = prepare_dataset(cache, config, args.dataset) if needs_data else Path("")
+    kinds = {m: builtin(config, m) for m in methods}
+    uses_data = {m: kinds[m] in SKILL_METHODS or kinds[m] == "bc_sac" for m in methods}
+    dataset_path = prepare_dataset(cache, config, args.dataset) if any(uses_data.values()) else Path("")
     libraries: dict[str, str] = {}
     for method in methods:
-        base = CLOSED_LOOP.get(method, method)
+        base = CLOSED_LOOP.get(kinds[method], kinds[method])
         if base == "extract":
             libraries[method] = str(build_extract_library(cache, dataset_path, config, method))
         elif base == "spirl":
@@ -145,9 +148,8 @@ def sweep(args: argparse.Namespace) -> int:
 
     # seed-major order: with two jobs, every method's seed 0 comes before any seed 1
     tasks = [{"method": m, "seed": s, "budget": 0 if m == "oracle" else budgets[m], "eval_every": args.eval_every,
-              "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{TASK}.csv"),
-              "run_dir": str(cache / "runs" / m / f"seed{s}"),
-              "dataset": str(dataset_path) if m in SKILL_METHODS or m == "bc_sac" else "",
+              "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{args.table}.csv"),
+              "run_dir": str(cache / "runs" / m / f"seed{s}"), "dataset": str(dataset_path) if uses_data[m] else "",
               "library": libraries.get(m), "deadline": deadline} for s in seeds for m in methods]
     failures = 0
     if args.jobs <= 1:

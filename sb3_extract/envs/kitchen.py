@@ -28,6 +28,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_extract._notices import silence_if_requested
+
+silence_if_requested()  # sb3-extract's commands drop gymnasium-robotics' Adroit reward notice (printed at its import)
+
 try:  # the kitchen extra: gymnasium-robotics + mujoco
     import mujoco
     from gymnasium_robotics.envs.franka_kitchen.kitchen_env import (
@@ -36,13 +40,13 @@ try:  # the kitchen extra: gymnasium-robotics + mujoco
         OBS_ELEMENT_INDICES,
         KitchenEnv,
     )
+
+    from sb3_extract.envs.pixels import KitchenPixelObservation, KitchenRenderer
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
     raise ImportError(
         "The kitchen environments need the 'kitchen' extra: pip install 'sb3-extract[kitchen]' "
         "(gymnasium-robotics, mujoco<=3.9.0)"
     ) from exc
-
-from sb3_extract.envs.pixels import KitchenPixelObservation, KitchenRenderer
 
 KITCHEN_TARGET_ENV_ID = "sb3_extract/KitchenMKBL-v0"
 
