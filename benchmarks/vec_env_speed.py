@@ -21,13 +21,13 @@ import os
 import platform
 import statistics
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
+from throughput import learner_sps  # benchmarks/ is on sys.path when a script there runs
 
 import sb3_extract
 from sb3_extract.algos import PriorSAC
@@ -54,14 +54,6 @@ def learner(env_id: str, library: str, n_envs: int, seed: int) -> PriorSAC:
     return PriorSAC("SkillPolicy", env, seed=seed, device="cpu")
 
 
-def env_steps_per_s(model: PriorSAC, steps: int) -> float:
-    """Env steps/s of ``model.learn`` continued for ``steps`` more env steps (``num_timesteps`` counts env steps)."""
-    before = model.num_timesteps
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    return (model.num_timesteps - before) / (time.perf_counter() - start)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default=KITCHEN, help=f"gymnasium env id, or 'toy' (default {KITCHEN})")
@@ -86,7 +78,7 @@ def main() -> None:
         rounds: dict[int, list[float]] = {n: [] for n in sizes}
         for i in range(args.rounds):
             for n, model in models.items():
-                rounds[n].append(env_steps_per_s(model, args.steps // args.rounds))
+                rounds[n].append(learner_sps(model, args.steps // args.rounds))
             print(f"round {i}: " + ", ".join(f"{n} workers {values[-1]:.1f}" for n, values in rounds.items()))
         for model in models.values():
             model.env.close()
