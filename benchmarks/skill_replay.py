@@ -19,10 +19,13 @@ along the replay) (mean ``|a_hat - a|`` per action dimension and
 the mean ``|sum_t (a_hat_t - a_t)|`` per window: the position-target drift, since kitchen actions are joint-velocity
 commands) and the predicted skill length against the window's. With ``--prior-episodes N`` it also runs the library's
 priors alone in the kitchen target task (``d ~ p_d(d|s)``, ``z ~ p_z(z|s,d)`` squashed as PriorSAC squashes it, and
-the priors' mode): the policy PriorSAC starts from, so the returns its exploration begins with::
+the priors' mode): the policy PriorSAC starts from, so the returns its exploration begins with. With
+``--per-subtask`` it also replays each subtask alone, from the recorded state where the expert started it (the recorded
+actions and the library's reconstruction of the same stretch): a skill's accuracy without the drift a whole-episode
+replay accumulates::
 
     python benchmarks/skill_replay.py --library LIB --dataset DATASET --extraction EXTRACTION [--episodes 10]
-        [--prior-episodes 20] [--robot-noise 0.01] [--json out.json]
+        [--prior-episodes 20] [--per-subtask] [--robot-noise 0.01] [--json out.json]
 
 ``DATASET`` is a kitchen Minari folder from ``sb3_extract.envs.kitchen_data`` (it records ``sim_state`` and
 ``subtask`` in its infos); ``EXTRACTION`` the folder ``sb3-extract extract`` wrote for it (``benchmarks/run.py``
@@ -197,6 +200,74 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
             "results": results}
 
 
+def _runs(labels: np.ndarray) -> list[tuple[int, int, int]]:
+    """Contiguous runs ``(start, end, label)`` of non-negative labels."""
+    runs, start = [], 0
+    for t in range(1, len(labels) + 1):
+        if t == len(labels) or labels[t] != labels[start]:
+            if labels[start] >= 0:
+                runs.append((start, t, int(labels[start])))
+            start = t
+    return runs
+
+
+def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, episodes: int,
+                   robot_noise: float) -> dict[str, Any]:
+    """Each subtask alone, from the recorded state where the expert started it: does the library's reconstruction of
+    that stretch complete it (and do the recorded actions)? Isolates a skill's accuracy from the drift a whole-episode
+    replay accumulates. Open-loop libraries; per subtask: attempts, raw and skills success rates."""
+    import torch as th
+
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
+    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
+    from sb3_extract.library import SkillLibrary
+    from sb3_extract.offline.extraction_io import load_extraction
+
+    th.set_num_threads(1)
+    library = SkillLibrary.load(library_path)
+    if library.closed_loop:
+        raise ValueError("--per-subtask replays open-loop libraries (a closed-loop one: use the whole-episode replay)")
+    dataset = load_kitchen_dataset(dataset_path)
+    by_episode: dict[int, list[Any]] = defaultdict(list)
+    for segment in load_extraction(extraction_path)[0].segments:
+        by_episode[segment.trajectory].append(segment)
+    seeds = episode_seeds(dataset)
+    tally: dict[str, dict[str, int]] = defaultdict(lambda: {"attempts": 0, "raw": 0, "skills": 0})
+
+    def run(order: list[str], state: np.ndarray, plan: np.ndarray, seed: int) -> bool:
+        env = KitchenTaskEnv(tasks=order, max_episode_steps=None, robot_noise_ratio=robot_noise)
+        try:
+            env.reset(seed=seed)
+            env.set_sim_state(state)
+            for action in plan:
+                env.step(action)
+            return bool(subtask_done(env.data.qpos, order[0]))
+        finally:
+            env.close()
+
+    for index, episode in enumerate(dataset.iterate_episodes()):
+        if index == episodes:
+            break
+        actions = np.asarray(episode.actions, dtype=np.float32)
+        plan, _ = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
+        states = np.asarray(episode.infos["sim_state"])
+        for start, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
+            name = ALL_SUBTASKS[label]
+            env = KitchenTaskEnv(tasks=[name], max_episode_steps=None)
+            env.reset(seed=0)
+            env.set_sim_state(states[start])
+            already = subtask_done(env.data.qpos, name)
+            env.close()
+            if already:
+                continue
+            tally[name]["attempts"] += 1
+            tally[name]["raw"] += run([name], states[start], actions[start:end], seeds[index] + start)
+            tally[name]["skills"] += run([name], states[start], plan[start:end], seeds[index] + start)
+    per_subtask = {name: {"attempts": t["attempts"], "raw": t["raw"] / t["attempts"], "skills": t["skills"] / t["attempts"]}
+                   for name, t in sorted(tally.items())}
+    return {"library": library_path, "episodes": min(episodes, dataset.total_episodes), "per_subtask": per_subtask}
+
+
 def prior_rollouts(library_path: str, episodes: int, max_episode_steps: int = 280, seed: int = 0) -> dict[str, Any]:
     """Returns of the library's priors acting alone in the kitchen target task (``SkillPolicy.predict_prior``): sampled
     (``stochastic``) and their mode (``deterministic``), ``episodes`` each; the skill sequences of the deterministic
@@ -246,6 +317,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--prior-episodes", type=int, default=0,
                         help="also run the priors alone for this many episodes per mode (0: skip)")
     parser.add_argument("--robot-noise", type=float, default=0.01, help="robot_noise_ratio of the replay env")
+    parser.add_argument("--per-subtask", action="store_true",
+                        help="also replay each subtask alone from the recorded state where it starts")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.prior_episodes < 0:
@@ -257,6 +330,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{s['raw']:.2f}, skill reconstruction {s['skills']:.2f}; decoder open loop: |error| {s['abs_error']:.3f} "
           f"per action dim, drift {s['drift']:.2f} per window, length {s['predicted_length']:.1f} predicted vs "
           f"{s['length']:.1f}")
+    if args.per_subtask:
+        out["subtasks"] = subtask_replay(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise)
+        for name, t in out["subtasks"]["per_subtask"].items():
+            print(f"{name}: alone from its recorded start, {t['attempts']} attempts: raw {t['raw']:.2f}, "
+                  f"skills {t['skills']:.2f}")
     if args.prior_episodes:
         out["priors"] = prior_rollouts(args.library, args.prior_episodes)
         p = out["priors"]

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -181,6 +182,11 @@ def test_sweep_report_and_resume(tmp_path):
         assert all(0 <= r[key] <= 4 for key in ("data", "raw", "skills"))
     summary = result["summary"]
     assert 1 <= summary["predicted_length"] <= 10 and 1 <= summary["length"] <= 10 and summary["abs_error"] > 0
+    # each subtask alone from the recorded state where the expert started it
+    alone = replay.subtask_replay(library, dataset, str(next(cache.glob("extraction_*"))), 2, 0.01)
+    assert alone["per_subtask"] and all(t["attempts"] >= 1 and 0 <= t["raw"] <= 1 and 0 <= t["skills"] <= 1
+                                        for t in alone["per_subtask"].values())
+    assert replay._runs(np.array([5, 5, -1, 2, 2, 2])) == [(0, 2, 5), (3, 6, 2)]
     # the priors alone, as PriorSAC starts: sampled and mode, reproducible per env seed
     priors = replay.prior_rollouts(library, 2, max_episode_steps=25)
     assert priors["episodes"] == 2
@@ -191,6 +197,8 @@ def test_sweep_report_and_resume(tmp_path):
     assert replay.prior_rollouts(library, 2, max_episode_steps=25)["deterministic"]["skills"] == skills
     # a closed-loop library is replayed one decoder step per env step, over as many steps as the data
     cl_library = str(next(cache.glob("library_extract_cl_*/final_library")))
+    with pytest.raises(ValueError, match="open-loop"):
+        replay.subtask_replay(cl_library, dataset, str(next(cache.glob("extraction_*"))), 1, 0.01)
     result = replay.evaluate(cl_library, dataset, str(next(cache.glob("extraction_*"))), 2, 0.01)
     assert result["episodes"] == 2 and all(0 <= r["skills"] <= 4 for r in result["results"])
     assert 1 <= result["summary"]["predicted_length"] <= 10 and result["summary"]["abs_error"] > 0
