@@ -1,11 +1,11 @@
 #!/usr/bin/env python
 """Where does a trained skill policy stop? A decision-by-decision trace of PriorSAC on the kitchen target task.
 
-For each episode (deterministic policy by default) every high-level decision is logged with the number of target
-subtasks done before it, the skill chosen, the policy's and the frozen prior's probability of that skill, both twin
-critics' ``min_i Q_i(s, d, z_d)`` for every skill ``d`` at the policy's mean argument ``z_d``, and the env steps the
-skill ran. The summary groups decisions by stage (subtasks done so far): which skills the policy picks there, how
-often a stage is left, and the critic's value per stage::
+For each episode (deterministic policy by default) every high-level decision is logged with its stage (the target
+subtasks rewarded before it, in order, as the return counts them), the skill chosen, the policy's and the frozen
+prior's probability of that skill, both twin critics' ``min_i Q_i(s, d, z_d)`` for every skill ``d`` at the policy's
+mean argument ``z_d``, and the env steps the skill ran. The summary groups decisions by stage: which skills the policy
+picks there, how often a stage is left, and the critic's value per stage::
 
     python benchmarks/policy_trace.py --model RUN/model_300000.zip --library LIB [--episodes 10] [--stochastic]
         [--json trace.json]
@@ -45,16 +45,18 @@ def trace_episode(model: Any, env: Any, seed: int, deterministic: bool) -> dict[
             q_values = th.min(th.stack(policy.critic.per_skill(obs_tensor, mean_args)), dim=0).values[0]
         flat, _ = model.predict(obs, deterministic=deterministic)
         skill = int(round(float(np.asarray(flat).reshape(-1)[0])))
-        stage = len(done_tasks)
+        stage = int(round(total))  # target subtasks rewarded so far (in order, as the return counts them)
         obs, reward, terminated, truncated, info = env.step(flat)
         total += float(reward)
         done_tasks |= {t for t in TARGET_TASKS if subtask_done(base.data.qpos, t)}
         decisions.append({
             "stage": stage, "skill": skill, "steps": int(info["skill_steps"]),
             "pi": float(dist.probs[0, skill]), "prior": float(prior.probs[0, skill]),
-            "q": [float(v) for v in q_values], "reward": float(reward), "stage_after": len(done_tasks),
+            "q": [float(v) for v in q_values], "reward": float(reward), "stage_after": int(round(total)),
         })
-    return {"seed": seed, "return": total, "done": [t for t in TARGET_TASKS if t in done_tasks], "decisions": decisions}
+    # "touched": target subtasks seen done at some decision boundary, in or out of order
+    return {"seed": seed, "return": total, "touched": [t for t in TARGET_TASKS if t in done_tasks],
+            "decisions": decisions}
 
 
 def summarise(episodes: list[dict[str, Any]], n_skills: int) -> dict[str, Any]:
@@ -75,7 +77,7 @@ def summarise(episodes: list[dict[str, Any]], n_skills: int) -> dict[str, Any]:
             "mean_prior_chosen": float(np.mean([d["prior"] for d in decisions])),
             "mean_steps": float(np.mean([d["steps"] for d in decisions])),
         }
-    final = Counter(len(e["done"]) for e in episodes)
+    final = Counter(int(round(e["return"])) for e in episodes)
     return {"episodes": len(episodes), "mean_return": float(np.mean([e["return"] for e in episodes])),
             "final_stage_counts": {k: final.get(k, 0) for k in range(5)}, "n_skills": n_skills, "stages": stages}
 
