@@ -234,35 +234,38 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
     seeds = episode_seeds(dataset)
     tally: dict[str, dict[str, int]] = defaultdict(lambda: {"attempts": 0, "raw": 0, "skills": 0})
 
-    def run(order: list[str], state: np.ndarray, plan: np.ndarray, seed: int) -> bool:
-        env = KitchenTaskEnv(tasks=order, max_episode_steps=None, robot_noise_ratio=robot_noise)
-        try:
-            env.reset(seed=seed)
-            env.set_sim_state(state)
-            for action in plan:
-                env.step(action)
-            return bool(subtask_done(env.data.qpos, order[0]))
-        finally:
-            env.close()
+    envs: dict[str, Any] = {}  # one env per subtask, reused: building a kitchen costs far more than a reset
 
-    for index, episode in enumerate(dataset.iterate_episodes()):
-        if index == episodes:
-            break
-        actions = np.asarray(episode.actions, dtype=np.float32)
-        plan, _ = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
-        states = np.asarray(episode.infos["sim_state"])
-        for start, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
-            name = ALL_SUBTASKS[label]
-            env = KitchenTaskEnv(tasks=[name], max_episode_steps=None)
-            env.reset(seed=0)
-            env.set_sim_state(states[start])
-            already = subtask_done(env.data.qpos, name)
+    def start(name: str, state: np.ndarray, seed: int) -> Any:
+        if name not in envs:
+            envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=robot_noise)
+        envs[name].reset(seed=seed)
+        envs[name].set_sim_state(state)
+        return envs[name]
+
+    def run(name: str, state: np.ndarray, plan: np.ndarray, seed: int) -> bool:
+        env = start(name, state, seed)
+        for action in plan:
+            env.step(action)
+        return bool(subtask_done(env.data.qpos, name))
+
+    try:
+        for index, episode in enumerate(dataset.iterate_episodes()):
+            if index == episodes:
+                break
+            actions = np.asarray(episode.actions, dtype=np.float32)
+            plan, _ = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
+            states = np.asarray(episode.infos["sim_state"])
+            for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
+                name = ALL_SUBTASKS[label]
+                if subtask_done(start(name, states[begin], 0).data.qpos, name):
+                    continue  # already done where the expert started it
+                tally[name]["attempts"] += 1
+                tally[name]["raw"] += run(name, states[begin], actions[begin:end], seeds[index] + begin)
+                tally[name]["skills"] += run(name, states[begin], plan[begin:end], seeds[index] + begin)
+    finally:
+        for env in envs.values():
             env.close()
-            if already:
-                continue
-            tally[name]["attempts"] += 1
-            tally[name]["raw"] += run([name], states[start], actions[start:end], seeds[index] + start)
-            tally[name]["skills"] += run([name], states[start], plan[start:end], seeds[index] + start)
     per_subtask = {name: {"attempts": t["attempts"], "raw": t["raw"] / t["attempts"], "skills": t["skills"] / t["attempts"]}
                    for name, t in sorted(tally.items())}
     return {"library": library_path, "episodes": min(episodes, dataset.total_episodes), "per_subtask": per_subtask}
