@@ -48,6 +48,24 @@ from harness.results import append_row, finished, read_rows  # noqa: E402
 from harness.sweep import prepare_dataset  # noqa: E402
 
 
+def test_stage_probe_starts_where_the_expert_begins_the_next_subtask():
+    from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv, subtask_done
+
+    probe = _load_script("stage_probe.py")
+    states = probe.expert_starts(stage=1, starts=2, seed=5)
+    assert len(states) == 2
+    env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
+    try:
+        for state in states:
+            env.reset(seed=0, options={"sim_state": state})
+            assert env.tasks_completed == 1  # the microwave, in order
+            assert subtask_done(env.data.qpos, "microwave") and not subtask_done(env.data.qpos, "kettle")
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="--stage must be in"):
+        probe.probe("unused", stage=4)
+
+
 def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
     import numpy as np
     from gymnasium import spaces
@@ -352,8 +370,8 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
     # policy_trace.py on the trained model: one record per decision, grouped by stage
     trace = _load_script("policy_trace.py")
     run_dir = out / "cache" / "runs" / "extract" / "seed0"
-    log = _run_script("policy_trace.py", "--model", str(next(run_dir.glob("model_*.zip"))), "--library",
-                      str(next((out / "cache").glob("library_*/final_library"))), "--episodes", "2",
+    model, library = str(next(run_dir.glob("model_*.zip"))), str(next((out / "cache").glob("library_*/final_library")))
+    log = _run_script("policy_trace.py", "--model", model, "--library", library, "--episodes", "2",
                       "--max-episode-steps", "12", "--json", str(tmp_path / "trace.json"))
     import json
 
@@ -364,6 +382,11 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
         assert all(1 <= d["steps"] <= 10 and len(d["q"]) == 2 and 0 < d["pi"] <= 1 for d in episode["decisions"])
     stage0 = trace.summarise(saved["episodes"], 2)["stages"][0]
     assert stage0["decisions"] == sum(len(e["decisions"]) for e in saved["episodes"])
+
+    # stage_probe.py from the model's own states: at stage 0 that is the start; its policy is one of the probes
+    probe = _load_script("stage_probe.py").probe(library, stage=0, starts=1, trials=2, decisions=1, model_path=model)
+    assert probe["starts"] == 1 and set(probe["probes"]) == {"priors", "skill 0", "skill 1", "policy"}
+    assert all(len(p["per_start"]) == 1 and 0.0 <= p["rate"] <= 1.0 for p in probe["probes"].values())
 
 
 def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):

@@ -1,0 +1,172 @@
+#!/usr/bin/env python
+"""Can the skills finish the next target subtask from where a policy stands? Exploration's odds, measured per skill.
+
+A policy that has learned the target's first ``stage`` subtasks (say microwave and kettle) must find the next one
+(the bottom burner) by exploring from the states it reaches. This script collects such states and, from each, runs
+short skill sequences to count how often the next subtask is rewarded:
+
+- start states: the scripted expert on the target order, stopped where it begins subtask ``stage`` (the target's
+  context as the data shows it; ``--starts`` episodes from the env's fixed start), or a trained PriorSAC model's
+  deterministic policy at the first decision boundary where it has ``stage`` subtasks (``--model``);
+- ``priors``: the frozen priors sampled (``d ~ p_d``, ``z ~ p_z``, as PriorSAC's warm-up and its prior-regularised
+  policy explore), ``--decisions`` skills in a row;
+- ``skill d``: skill ``d`` forced once with ``z ~ p_z(.|s, d)``, then the priors for the remaining decisions;
+- ``policy``: the model's own stochastic policy (with ``--model``), ``--decisions`` skills in a row.
+
+Each probe runs ``--trials`` times from every start. A skill whose rate is near 0 from every start cannot be found by
+exploration near the prior; a clearly positive rate that RL still never exploits points at the critic or the
+exploration schedule instead::
+
+    python benchmarks/stage_probe.py --library LIB [--stage 2] [--starts 10] [--trials 10] [--decisions 3]
+        [--model RUN/model_80000.zip] [--json probe.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # `python benchmarks/stage_probe.py` from a checkout without an install
+    sys.path.insert(0, str(REPO))
+
+
+def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> list[np.ndarray]:
+    """Simulator states where the scripted expert, on the target order from the env's fixed start, has done the
+    first ``stage`` subtasks and begins the next (episodes that do not get there within ``max_steps`` are skipped)."""
+    from sb3_extract.envs.experts import KitchenExpert
+    from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
+
+    env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
+    states = []
+    try:
+        for episode in range(starts):
+            env.reset(seed=seed + episode)
+            expert = KitchenExpert(env, TARGET_TASKS, rng=np.random.default_rng(seed + episode))
+            for _ in range(max_steps):
+                if expert.current_task == TARGET_TASKS[stage] and env.tasks_completed == stage:
+                    states.append(env.get_sim_state())
+                    break
+                env.step(expert.act())
+    finally:
+        env.close()
+    return states
+
+
+def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int) -> list[np.ndarray]:
+    """States at the first decision boundary where ``model``'s deterministic policy has ``stage`` target subtasks."""
+    states = []
+    for episode in range(starts):
+        obs, _ = env.reset(seed=seed + episode)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            if env.unwrapped.tasks_completed == stage:
+                states.append(env.unwrapped.get_sim_state())
+                break
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(action)
+    return states
+
+
+def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int) -> tuple[bool, int]:
+    """From ``state``, up to ``decisions`` skills chosen by ``act(obs, k) -> flat action``: was the next target
+    subtask rewarded, and how many env steps did it take."""
+    obs, _ = env.reset(seed=seed, options={"sim_state": state})
+    stage, steps = env.unwrapped.tasks_completed, 0
+    for k in range(decisions):
+        obs, _, terminated, truncated, info = env.step(act(obs, k))
+        steps += int(info["skill_steps"])
+        if env.unwrapped.tasks_completed > stage:
+            return True, steps
+        if terminated or truncated:
+            break
+    return False, steps
+
+
+def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10, decisions: int = 3,
+          model_path: str | None = None, seed: int = 30_000) -> dict[str, Any]:
+    """All probes from all start states; rates of the next subtask being rewarded (see the module docstring)."""
+    import torch as th
+
+    from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
+    from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
+    from sb3_extract.library import SkillLibrary
+    from sb3_extract.wrapper import SkillEnvWrapper
+
+    if not 0 <= stage < len(TARGET_TASKS):
+        raise ValueError(f"--stage must be in [0, {len(TARGET_TASKS) - 1}] (subtasks already done), got {stage}")
+    th.set_num_threads(1)
+    th.manual_seed(seed)
+    library = SkillLibrary.load(library_path, device="cpu")
+    env = SkillEnvWrapper(KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None), library)
+    priors = SkillPolicy(env.observation_space, skill_storage_space(library), lambda _: 0.0, library=library)
+    model = None
+    try:
+        if model_path:
+            from sb3_extract.algos import PriorSAC
+
+            model = PriorSAC.load(model_path, env=env, device="cpu")
+            states = model_starts(model, env, stage, starts, seed)
+        else:
+            states = expert_starts(stage, starts, seed)
+        if not states:
+            raise ValueError(f"no start state reached stage {stage} in {starts} episodes: nothing to probe from")
+
+        def prior_action(obs: np.ndarray, forced: int | None = None) -> np.ndarray:
+            if forced is None:
+                return priors.predict_prior(obs[None])[0]
+            obs_tensor, _ = priors.obs_to_tensor(obs[None])
+            with th.no_grad():
+                z = priors.prior(obs_tensor).rsample_arg(th.tensor([forced]))
+            return priors.to_flat(th.tensor([forced]), z).numpy()[0]
+
+        probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs)}
+        for skill in range(library.n_skills):
+            probes[f"skill {skill}"] = lambda obs, k, d=skill: prior_action(obs, d if k == 0 else None)
+        if model is not None:
+            probes["policy"] = lambda obs, k: model.predict(obs, deterministic=False)[0]
+        results: dict[str, Any] = {}
+        for name, act in probes.items():
+            per_start = []
+            for s, state in enumerate(states):
+                hits = [run_probe(env, state, seed + 1000 * s + t, act, decisions)[0] for t in range(trials)]
+                per_start.append(float(np.mean(hits)))
+            results[name] = {"rate": float(np.mean(per_start)), "starts_with_a_hit": int(sum(r > 0 for r in per_start)),
+                             "per_start": per_start}
+            print(f"{name}: next subtask ({TARGET_TASKS[stage]}) rewarded in {results[name]['rate']:.3f} of "
+                  f"{trials} x {len(states)} tries; from {results[name]['starts_with_a_hit']} of {len(states)} starts",
+                  flush=True)
+    finally:
+        env.close()
+    return {"library": library_path, "model": model_path, "stage": stage, "next_subtask": TARGET_TASKS[stage],
+            "starts": len(states), "trials": trials, "decisions": decisions, "probes": results}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--library", required=True, help="skill library folder")
+    parser.add_argument("--stage", type=int, default=2, help="target subtasks already done at the start states")
+    parser.add_argument("--starts", type=int, default=10, help="episodes to collect start states from")
+    parser.add_argument("--trials", type=int, default=10, help="tries of every probe from every start")
+    parser.add_argument("--decisions", type=int, default=3, help="skills per try")
+    parser.add_argument("--model", default=None, help="a PriorSAC zip: its policy's states, and its own probe")
+    parser.add_argument("--seed", type=int, default=30_000)
+    parser.add_argument("--json", default=None, help="also write the results here")
+    args = parser.parse_args(argv)
+    if min(args.starts, args.trials, args.decisions) < 1:
+        raise SystemExit("--starts, --trials and --decisions must be >= 1")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    out = probe(args.library, args.stage, args.starts, args.trials, args.decisions, args.model, args.seed)
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
