@@ -7,7 +7,8 @@ short skill sequences to count how often the next subtask is rewarded:
 
 - start states: the scripted expert on the target order, stopped where it begins subtask ``stage`` (the target's
   context as the data shows it; ``--starts`` episodes from the env's fixed start), or a trained PriorSAC model's
-  deterministic policy at the first decision boundary where it has ``stage`` subtasks (``--model``);
+  deterministic policy at the first decision boundary where it has ``stage`` subtasks (``--model``); each try gets
+  the env steps the episode has left after its start (``--episode-steps``, 280 as in the benchmark; 0: no limit);
 - ``priors``: the frozen priors sampled (``d ~ p_d``, ``z ~ p_z``, as PriorSAC's warm-up and its prior-regularised
   policy explore), ``--decisions`` skills in a row;
 - ``skill d``: skill ``d`` forced once with ``z ~ p_z(.|s, d)``, then the priors for the remaining decisions;
@@ -37,9 +38,10 @@ if str(REPO) not in sys.path:  # `python benchmarks/stage_probe.py` from a check
     sys.path.insert(0, str(REPO))
 
 
-def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> list[np.ndarray]:
-    """Simulator states where the scripted expert, on the target order from the env's fixed start, has done the
-    first ``stage`` subtasks and begins the next (episodes that do not get there within ``max_steps`` are skipped)."""
+def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> list[tuple[np.ndarray, int]]:
+    """``(simulator state, env steps used)`` where the scripted expert, on the target order from the env's fixed
+    start, has done the first ``stage`` subtasks and begins the next (episodes that do not get there within
+    ``max_steps`` are skipped)."""
     from sb3_extract.envs.experts import KitchenExpert
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
 
@@ -49,9 +51,9 @@ def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> l
         for episode in range(starts):
             env.reset(seed=seed + episode)
             expert = KitchenExpert(env, TARGET_TASKS, rng=np.random.default_rng(seed + episode))
-            for _ in range(max_steps):
+            for used in range(max_steps):
                 if expert.current_task == TARGET_TASKS[stage] and env.tasks_completed == stage:
-                    states.append(env.get_sim_state())
+                    states.append((env.get_sim_state(), used))
                     break
                 env.step(expert.act())
     finally:
@@ -59,39 +61,56 @@ def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> l
     return states
 
 
-def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int) -> list[np.ndarray]:
-    """States at the first decision boundary where ``model``'s deterministic policy has ``stage`` target subtasks."""
+def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int,
+                 max_steps: int = 280) -> list[tuple[np.ndarray, int]]:
+    """``(simulator state, env steps used)`` at the first decision boundary where ``model``'s deterministic policy has
+    ``stage`` target subtasks, within ``max_steps``."""
     states = []
+    base = env.unwrapped
     for episode in range(starts):
+        base.max_episode_steps = max_steps
         obs, _ = env.reset(seed=seed + episode)
         terminated = truncated = False
+        used = 0
         while not (terminated or truncated):
-            if env.unwrapped.tasks_completed == stage:
-                states.append(env.unwrapped.get_sim_state())
+            if base.tasks_completed == stage:
+                states.append((base.get_sim_state(), used))
                 break
             action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, _ = env.step(action)
+            obs, _, terminated, truncated, info = env.step(action)
+            used += int(info["skill_steps"])
     return states
 
 
-def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int) -> tuple[bool, int]:
-    """From ``state``, up to ``decisions`` skills chosen by ``act(obs, k) -> flat action``: was the next target
-    subtask rewarded, and how many env steps did it take."""
+def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int,
+              budget: int | None = None) -> tuple[bool, int, float]:
+    """From ``state``, up to ``decisions`` skills chosen by ``act(obs, k) -> flat action`` within ``budget`` env steps
+    (``None``: no limit): was the next target subtask rewarded, how many env steps did it take, and how close did its
+    object come to its goal (``subtask_distance`` at the decision boundaries, the start included)."""
+    from sb3_extract.envs.kitchen import subtask_distance
+
+    base = env.unwrapped
+    base.max_episode_steps = budget  # the env truncates there, and the skill running then stops
     obs, _ = env.reset(seed=seed, options={"sim_state": state})
-    stage, steps = env.unwrapped.tasks_completed, 0
+    stage, steps = base.tasks_completed, 0
+    task = base.tasks[stage]
+    closest = subtask_distance(base.data.qpos, task)
     for k in range(decisions):
         obs, _, terminated, truncated, info = env.step(act(obs, k))
         steps += int(info["skill_steps"])
-        if env.unwrapped.tasks_completed > stage:
-            return True, steps
+        closest = min(closest, subtask_distance(base.data.qpos, task))
+        if base.tasks_completed > stage:
+            return True, steps, closest
         if terminated or truncated:
             break
-    return False, steps
+    return False, steps, closest
 
 
 def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10, decisions: int = 3,
-          model_path: str | None = None, seed: int = 30_000) -> dict[str, Any]:
-    """All probes from all start states; rates of the next subtask being rewarded (see the module docstring)."""
+          model_path: str | None = None, seed: int = 30_000, episode_steps: int | None = 280) -> dict[str, Any]:
+    """All probes from all start states; rates of the next subtask being rewarded (see the module docstring).
+    ``episode_steps``: the episode's length, so each try gets what the episode has left after its start state
+    (``None``: tries without a time limit)."""
     import torch as th
 
     from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
@@ -112,11 +131,20 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
             from sb3_extract.algos import PriorSAC
 
             model = PriorSAC.load(model_path, env=env, device="cpu")
-            states = model_starts(model, env, stage, starts, seed)
+            states = model_starts(model, env, stage, starts, seed, episode_steps or 1000)
         else:
-            states = expert_starts(stage, starts, seed)
+            states = expert_starts(stage, starts, seed, episode_steps or 1000)
         if not states:
             raise ValueError(f"no start state reached stage {stage} in {starts} episodes: nothing to probe from")
+
+        from sb3_extract.envs.kitchen import subtask_distance
+
+        start_distance = []
+        for state, _ in states:
+            env.reset(options={"sim_state": state})
+            start_distance.append(subtask_distance(env.unwrapped.data.qpos, TARGET_TASKS[stage]))
+        print(f"{len(states)} start states; {TARGET_TASKS[stage]} at distance {np.median(start_distance):.3f} from its "
+              f"goal (median; done below COMPLETION_THRESHOLD)", flush=True)
 
         def prior_action(obs: np.ndarray, forced: int | None = None) -> np.ndarray:
             if forced is None:
@@ -133,19 +161,23 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
             probes["policy"] = lambda obs, k: model.predict(obs, deterministic=False)[0]
         results: dict[str, Any] = {}
         for name, act in probes.items():
-            per_start = []
-            for s, state in enumerate(states):
-                hits = [run_probe(env, state, seed + 1000 * s + t, act, decisions)[0] for t in range(trials)]
-                per_start.append(float(np.mean(hits)))
+            per_start, closest = [], []
+            for s, (state, used) in enumerate(states):
+                budget = None if episode_steps is None else episode_steps - used
+                tries = [run_probe(env, state, seed + 1000 * s + t, act, decisions, budget) for t in range(trials)]
+                per_start.append(float(np.mean([hit for hit, _, _ in tries])))
+                closest.extend(distance for _, _, distance in tries)
             results[name] = {"rate": float(np.mean(per_start)), "starts_with_a_hit": int(sum(r > 0 for r in per_start)),
-                             "per_start": per_start}
+                             "per_start": per_start, "median_closest_distance": float(np.median(closest))}
             print(f"{name}: next subtask ({TARGET_TASKS[stage]}) rewarded in {results[name]['rate']:.3f} of "
-                  f"{trials} x {len(states)} tries; from {results[name]['starts_with_a_hit']} of {len(states)} starts",
-                  flush=True)
+                  f"{trials} x {len(states)} tries; from {results[name]['starts_with_a_hit']} of {len(states)} starts; "
+                  f"closest to its goal {results[name]['median_closest_distance']:.3f} (median)", flush=True)
     finally:
         env.close()
     return {"library": library_path, "model": model_path, "stage": stage, "next_subtask": TARGET_TASKS[stage],
-            "starts": len(states), "trials": trials, "decisions": decisions, "probes": results}
+            "starts": len(states), "steps_used": [used for _, used in states], "episode_steps": episode_steps,
+            "start_distance": float(np.median(start_distance)),
+            "trials": trials, "decisions": decisions, "probes": results}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -157,12 +189,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--decisions", type=int, default=3, help="skills per try")
     parser.add_argument("--model", default=None, help="a PriorSAC zip: its policy's states, and its own probe")
     parser.add_argument("--seed", type=int, default=30_000)
+    parser.add_argument("--episode-steps", type=int, default=280,
+                        help="episode length: each try gets what is left of it after its start (0: no limit)")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args(argv)
     if min(args.starts, args.trials, args.decisions) < 1:
         raise SystemExit("--starts, --trials and --decisions must be >= 1")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    out = probe(args.library, args.stage, args.starts, args.trials, args.decisions, args.model, args.seed)
+    out = probe(args.library, args.stage, args.starts, args.trials, args.decisions, args.model, args.seed,
+                args.episode_steps or None)
+    print(f"start states after {np.median(out['steps_used']):.0f} env steps (median; {out['steps_used']})")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))
     return 0

@@ -56,7 +56,8 @@ def test_stage_probe_starts_where_the_expert_begins_the_next_subtask():
     assert len(states) == 2
     env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
     try:
-        for state in states:
+        for state, used in states:
+            assert 0 < used < 280  # env steps the expert took to get there
             env.reset(seed=0, options={"sim_state": state})
             assert env.tasks_completed == 1  # the microwave, in order
             assert subtask_done(env.data.qpos, "microwave") and not subtask_done(env.data.qpos, "kettle")
@@ -387,6 +388,7 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
     probe = _load_script("stage_probe.py").probe(library, stage=0, starts=1, trials=2, decisions=1, model_path=model)
     assert probe["starts"] == 1 and set(probe["probes"]) == {"priors", "skill 0", "skill 1", "policy"}
     assert all(len(p["per_start"]) == 1 and 0.0 <= p["rate"] <= 1.0 for p in probe["probes"].values())
+    assert probe["steps_used"] == [0]  # stage 0 is where the episode begins
 
 
 def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):

@@ -12,6 +12,8 @@ variants:
   extract_threshold_09: {base: extract, wrapper: {progress_threshold: 0.9}}   # stop a skill at progress 0.9
   extract_teacher_forcing: {base: extract, pretrain: {decoder_training: teacher_forcing}}  # new library
   extract_short_pretrain: {base: extract, pretrain: {max_steps: 800}}         # 0.1's budget: new library
+  # a lever for the third subtask: nearer the authors' ~50k gradient steps (the 24k library was still improving)
+  extract_long_pretrain: {base: extract, pretrain: {max_steps: 44000}}        # new library
   # the paper's appendix ablation: what the clustering embeds (state is the default)
   extract_embed_proprio: {base: extract, embedder: proprio}
   extract_embed_action: {base: extract, embedder: action}
