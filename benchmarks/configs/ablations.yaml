@@ -14,6 +14,7 @@ variants:
   extract_short_pretrain: {base: extract, pretrain: {max_steps: 800}}         # 0.1's budget: new library
   # a lever for the third subtask: nearer the authors' ~50k gradient steps (the 24k library was still improving)
   extract_long_pretrain: {base: extract, pretrain: {max_steps: 44000}}        # new library
+  extract_long_pretrain_alpha_d_001: {base: extract, pretrain: {max_steps: 44000}, algo: {alpha_d: 0.01}}  # + weaker skill KL
   # the paper's appendix ablation: what the clustering embeds (state is the default)
   extract_embed_proprio: {base: extract, embedder: proprio}
   extract_embed_action: {base: extract, embedder: action}
