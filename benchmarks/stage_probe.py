@@ -114,7 +114,7 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
     import torch as th
 
     from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
-    from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
+    from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv, subtask_distance
     from sb3_extract.library import SkillLibrary
     from sb3_extract.wrapper import SkillEnvWrapper
 
@@ -136,8 +136,6 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
             states = expert_starts(stage, starts, seed, episode_steps or 1000)
         if not states:
             raise ValueError(f"no start state reached stage {stage} in {starts} episodes: nothing to probe from")
-
-        from sb3_extract.envs.kitchen import subtask_distance
 
         start_distance = []
         for state, _ in states:
