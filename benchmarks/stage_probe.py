@@ -12,6 +12,8 @@ short skill sequences to count how often the next subtask is rewarded:
 - ``priors``: the frozen priors sampled (``d ~ p_d``, ``z ~ p_z``, as PriorSAC's warm-up and its prior-regularised
   policy explore), ``--decisions`` skills in a row;
 - ``skill d``: skill ``d`` forced once with ``z ~ p_z(.|s, d)``, then the priors for the remaining decisions;
+- ``skill d held`` (with ``--hold``): skill ``d`` forced for every decision, a new ``z ~ p_z(.|s, d)`` each time (a
+  subtask the data does as several windows of one skill needs that skill again and again);
 - ``policy``: the model's own stochastic policy (with ``--model``), ``--decisions`` skills in a row.
 
 Each probe runs ``--trials`` times from every start. A skill whose rate is near 0 from every start cannot be found by
@@ -19,7 +21,7 @@ exploration near the prior; a clearly positive rate that RL still never exploits
 exploration schedule instead::
 
     python benchmarks/stage_probe.py --library LIB [--stage 2] [--starts 10] [--trials 10] [--decisions 3]
-        [--model RUN/model_80000.zip] [--json probe.json]
+        [--model RUN/model_80000.zip] [--hold] [--json probe.json]
 """
 
 from __future__ import annotations
@@ -107,10 +109,11 @@ def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int,
 
 
 def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10, decisions: int = 3,
-          model_path: str | None = None, seed: int = 30_000, episode_steps: int | None = 280) -> dict[str, Any]:
+          model_path: str | None = None, seed: int = 30_000, episode_steps: int | None = 280,
+          hold: bool = False) -> dict[str, Any]:
     """All probes from all start states; rates of the next subtask being rewarded (see the module docstring).
     ``episode_steps``: the episode's length, so each try gets what the episode has left after its start state
-    (``None``: tries without a time limit)."""
+    (``None``: tries without a time limit). ``hold``: also each skill forced for every decision."""
     import torch as th
 
     from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
@@ -155,6 +158,9 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
         probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs)}
         for skill in range(library.n_skills):
             probes[f"skill {skill}"] = lambda obs, k, d=skill: prior_action(obs, d if k == 0 else None)
+        if hold:
+            for skill in range(library.n_skills):
+                probes[f"skill {skill} held"] = lambda obs, k, d=skill: prior_action(obs, d)
         if model is not None:
             probes["policy"] = lambda obs, k: model.predict(obs, deterministic=False)[0]
         results: dict[str, Any] = {}
@@ -189,13 +195,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=30_000)
     parser.add_argument("--episode-steps", type=int, default=280,
                         help="episode length: each try gets what is left of it after its start (0: no limit)")
+    parser.add_argument("--hold", action="store_true", help="also each skill forced for every decision")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args(argv)
     if min(args.starts, args.trials, args.decisions) < 1:
         raise SystemExit("--starts, --trials and --decisions must be >= 1")
     os.environ.setdefault("MUJOCO_GL", "egl")
     out = probe(args.library, args.stage, args.starts, args.trials, args.decisions, args.model, args.seed,
-                args.episode_steps or None)
+                args.episode_steps or None, args.hold)
     print(f"start states after {np.median(out['steps_used']):.0f} env steps (median; {out['steps_used']})")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))

@@ -90,9 +90,21 @@ class SkillArchitecture:
     """``"open_loop"``: the decoder sees ``(z, d)`` only and a skill's actions are planned when it starts (the paper's);
     ``"closed_loop"``: it also sees the observation at every step, ``p(a_t, l_t | z, d, s_t)`` (SPiRL's closed-loop
     variant), and runs one step per env step."""
+    decoder_obs_exclude: tuple[int, ...] = ()
+    """Closed loop with a vector observation: the indices of it that the decoder does not see (empty: all of it). For
+    the kitchen, ``[9, ..., 17]`` hides the robot's joint velocities: under velocity control they reveal the previous
+    action, which a decoder trained on recorded states can copy instead of reading ``z`` (the copycat problem of
+    behaviour cloning from observation histories)."""
 
     def __post_init__(self) -> None:
         name = type(self).__name__
+        exclude = tuple(int(i) for i in self.decoder_obs_exclude)  # YAML and JSON give lists
+        if any(i < 0 for i in exclude) or len(set(exclude)) != len(exclude):
+            raise ValueError(f"{name}.decoder_obs_exclude must hold distinct indices >= 0, got {list(exclude)}")
+        if exclude and self.decoder != "closed_loop":
+            raise ValueError(f"{name}.decoder_obs_exclude only applies to decoder='closed_loop' (an open-loop decoder "
+                             "sees no observation); drop it or set decoder: closed_loop")
+        object.__setattr__(self, "decoder_obs_exclude", exclude)
         for key in ("z_dim", "hidden_dim", "prior_hidden_dim", "prior_layers", "image_features_dim", "max_len"):
             if int(getattr(self, key)) < 1:
                 raise ValueError(f"{name}.{key} must be >= 1, got {getattr(self, key)}")
@@ -134,6 +146,14 @@ class SkillModelConfig(SkillArchitecture):
             raise ValueError(f"SkillModelConfig.cond_dim must be >= 0, got {self.cond_dim}")
         if self.arg_bound is not None and not self.arg_bound > 0:
             raise ValueError(f"SkillModelConfig.arg_bound must be > 0 or None, got {self.arg_bound}")
+        if self.decoder_obs_exclude:
+            if self.obs_spec.get("type") != "vector" or len(self.obs_spec["shape"]) != 1:
+                raise ValueError("SkillModelConfig.decoder_obs_exclude needs a flat vector observation, got the spec "
+                                 f"{self.obs_spec}; hide parts of image or dict observations in the env instead")
+            size = int(self.obs_spec["shape"][0])
+            if max(self.decoder_obs_exclude) >= size or len(self.decoder_obs_exclude) >= size:
+                raise ValueError(f"SkillModelConfig.decoder_obs_exclude {list(self.decoder_obs_exclude)} must be "
+                                 f"indices of the {size}-d observation that leave at least one of it visible")
 
     @property
     def architecture(self) -> SkillArchitecture:
@@ -263,8 +283,16 @@ class SkillDecoder(nn.Module):
         self.config = config
         self.closed_loop = config.decoder == "closed_loop"
         self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim) if self.closed_loop else None
+        keep = None
+        if config.decoder_obs_exclude:
+            hidden = set(config.decoder_obs_exclude)
+            keep = th.tensor([i for i in range(int(config.obs_spec["shape"][0])) if i not in hidden], dtype=th.long)
+        self.obs_keep: th.Tensor | None
+        self.register_buffer("obs_keep", keep, persistent=False)  # derived from the config: not in the state dict
         self.n_static = config.z_dim + config.n_skills + config.cond_dim
-        self.n_obs = int(self.obs_encoder.out_dim) if self.obs_encoder is not None else 0
+        self.n_obs = 0
+        if self.obs_encoder is not None:
+            self.n_obs = int(self.obs_encoder.out_dim) if self.obs_keep is None else len(self.obs_keep)
         in_dim = self.n_static + self.n_obs + (config.action_dim if config.autoregressive else 0)
         self.lstm = nn.LSTM(in_dim, config.hidden_dim, batch_first=True)
         self.action_head = nn.Linear(config.hidden_dim, config.action_dim)
@@ -283,7 +311,13 @@ class SkillDecoder(nn.Module):
         first = step_obs if isinstance(step_obs, th.Tensor) else next(iter(step_obs.values()))
         batch, steps = first.shape[:2]
         flat = {k: v.flatten(0, 1) for k, v in step_obs.items()} if isinstance(step_obs, dict) else step_obs.flatten(0, 1)
-        return self.obs_encoder(flat).view(batch, steps, -1)
+        return self._encode_obs(flat).view(batch, steps, -1)
+
+    def _encode_obs(self, obs: TensorObs) -> th.Tensor:
+        """``f(s)`` of observations with one leading dim, less the ``decoder_obs_exclude`` entries."""
+        assert self.obs_encoder is not None
+        features = self.obs_encoder(obs)
+        return features if self.obs_keep is None else features.index_select(-1, self.obs_keep)
 
     def forward(
         self,
@@ -377,8 +411,7 @@ class SkillDecoder(nn.Module):
         if self.closed_loop:
             if obs is None:
                 raise ValueError("A closed-loop decoder needs the current observation at every step")
-            assert self.obs_encoder is not None
-            obs_gates = F.linear(self.obs_encoder(obs), self._obs_weights())
+            obs_gates = F.linear(self._encode_obs(obs), self._obs_weights())
         hidden = self._advance(state, obs_gates)
         return self.action_head(hidden), self.progress_head(hidden).squeeze(-1)
 

@@ -66,12 +66,14 @@ def test_windows_give_every_step_observation_for_closed_loop():
     assert images["step_obs"].shape == (1, 3, 6, 16, 16) and th.equal(images["step_obs"][:, 0], images["obs"])
 
 
-def test_closed_loop_library_pretrains_and_runs_in_wrapper(tmp_path):
+@pytest.mark.parametrize("exclude", [(), (1,)])
+def test_closed_loop_library_pretrains_and_runs_in_wrapper(tmp_path, exclude):
     dataset = make_dataset()
-    config = tiny_config(epochs=2, decoder="closed_loop")
+    config = tiny_config(epochs=2, decoder="closed_loop", decoder_obs_exclude=list(exclude))
     library = pretrain_library(dataset, extract(dataset), config, tmp_path / "run")
     loaded = SkillLibrary.load(tmp_path / "run" / "library")
     assert loaded.closed_loop and library.stats["pretrain"]["best_epoch"] in (1, 2)
+    assert loaded.config.decoder_obs_exclude == exclude
     env = SkillEnvWrapper(PointGoalEnv(), loaded)
     env.reset(seed=0)
     _, _, _, _, info = env.step({"skill": 1, "arg": np.zeros(loaded.z_dim, dtype=np.float32)})

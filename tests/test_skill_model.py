@@ -1,3 +1,5 @@
+import json
+
 import pytest
 import torch as th
 
@@ -228,3 +230,37 @@ def test_open_loop_step_by_step_equals_the_rollout():
     for t in range(6):
         action, step_progress = model.decoder.advance(state)
         assert th.allclose(action, actions[:, t], atol=1e-6) and th.allclose(step_progress, progress[:, t], atol=1e-6)
+
+
+@pytest.mark.parametrize("autoregressive", [True, False])
+def test_closed_loop_decoder_does_not_see_the_excluded_observation(autoregressive):
+    model = make_model(decoder="closed_loop", autoregressive=autoregressive, decoder_obs_exclude=[1, 3])
+    z, skill = th.randn(3, 2), th.tensor([0, 1, 2])
+    states = th.randn(3, 6, 4)
+    trained, _ = model.decoder(z, skill, 6, step_obs=states)
+    hidden_changed, visible_changed = states.clone(), states.clone()
+    hidden_changed[..., [1, 3]] += 5.0
+    visible_changed[..., 0] += 5.0
+    assert th.equal(model.decoder(z, skill, 6, step_obs=hidden_changed)[0], trained)
+    assert not th.allclose(model.decoder(z, skill, 6, step_obs=visible_changed)[0], trained)
+    # executed step by step on the full observation: the same actions as the training pass
+    state = model.decoder.begin(z, skill)
+    for t in range(6):
+        action, _ = model.decoder.advance(state, hidden_changed[:, t])
+        assert (action - trained[:, t]).abs().max() < 1e-5
+    assert model.decoder.lstm.input_size == 2 + 3 + 2 + (2 if autoregressive else 0)  # z, onehot(d), 2 of 4 obs, a
+
+
+def test_decoder_obs_exclude_validation_and_round_trip():
+    config = SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder="closed_loop", decoder_obs_exclude=[3, 1])
+    assert config.decoder_obs_exclude == (3, 1)
+    assert SkillModelConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    with pytest.raises(ValueError, match="closed_loop"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder_obs_exclude=[1])
+    with pytest.raises(ValueError, match="4-d observation"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder="closed_loop", decoder_obs_exclude=[4])
+    with pytest.raises(ValueError, match="distinct"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder="closed_loop", decoder_obs_exclude=[1, 1])
+    with pytest.raises(ValueError, match="flat vector"):
+        SkillModelConfig(action_dim=2, obs_spec={"type": "image", "shape": [3, 8, 8]}, decoder="closed_loop",
+                         decoder_obs_exclude=[0])

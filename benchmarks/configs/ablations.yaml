@@ -15,6 +15,9 @@ variants:
   # a lever for the third subtask: nearer the authors' ~50k gradient steps (the 24k library was still improving)
   extract_long_pretrain: {base: extract, pretrain: {max_steps: 44000}}        # new library
   extract_long_pretrain_alpha_d_001: {base: extract, pretrain: {max_steps: 44000}, algo: {alpha_d: 0.01}}  # + weaker skill KL
+  # [closed-loop]'s copycat test: the closed-loop decoder without the robot's joint velocities (obs[9:18]), which
+  # under velocity control reveal the previous action (row extract_cl in kitchen.csv is the same with them)
+  extract_cl_no_qvel: {base: extract_cl, pretrain: {decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
   # the paper's appendix ablation: what the clustering embeds (state is the default)
   extract_embed_proprio: {base: extract, embedder: proprio}
   extract_embed_action: {base: extract, embedder: action}
