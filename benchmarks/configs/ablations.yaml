@@ -18,6 +18,9 @@ variants:
   # [closed-loop]'s copycat test: the closed-loop decoder without the robot's joint velocities (obs[9:18]), which
   # under velocity control reveal the previous action (row extract_cl in kitchen.csv is the same with them)
   extract_cl_no_qvel: {base: extract_cl, pretrain: {decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  # both with half the pretraining (12k steps), to fit RL to 150k into one session on 2 CPU cores
+  extract_cl_12k: {base: extract_cl, pretrain: {max_steps: 12000}}
+  extract_cl_no_qvel_12k: {base: extract_cl, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
   # the paper's appendix ablation: what the clustering embeds (state is the default)
   extract_embed_proprio: {base: extract, embedder: proprio}
   extract_embed_action: {base: extract, embedder: action}
