@@ -21,8 +21,8 @@ commands) and the predicted skill length against the window's. With ``--prior-ep
 priors alone in the kitchen target task (``d ~ p_d(d|s)``, ``z ~ p_z(z|s,d)`` squashed as PriorSAC squashes it, and
 the priors' mode): the policy PriorSAC starts from, so the returns its exploration begins with. With
 ``--per-subtask`` it also replays each subtask alone, from the recorded state where the expert started it (the recorded
-actions and the library's reconstruction of the same stretch): a skill's accuracy without the drift a whole-episode
-replay accumulates::
+actions and the library's reconstruction of the same stretch; closed-loop libraries included): a skill's accuracy
+without the drift a whole-episode replay accumulates::
 
     python benchmarks/skill_replay.py --library LIB --dataset DATASET --extraction EXTRACTION [--episodes 10]
         [--prior-episodes 20] [--per-subtask] [--robot-noise 0.01] [--json out.json]
@@ -89,22 +89,41 @@ def skill_plan(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[
 class ClosedLoopPlayer:
     """A closed-loop library's reconstruction of an episode: each window's ``(d, z)`` runs for the window's recorded
     length, one decoder step per env step on the states the replay meets (``player(obs) -> action``, ``None`` at the
-    end). It keeps what it executed, for :meth:`stats`."""
+    end). It keeps what it executed, for :meth:`stats`.
 
-    def __init__(self, library: Any, actions: np.ndarray, segments: list[Any]) -> None:
+    ``begin`` / ``end``: play only the episode's steps ``[begin, end)`` (a replay started from the recorded state at
+    ``begin``). A window that began before ``begin`` is first advanced over the ``recorded_obs`` of its earlier steps,
+    so its decoder's state is the one it would have had: the closed-loop counterpart of cutting an open-loop plan.
+    """
+
+    def __init__(self, library: Any, actions: np.ndarray, segments: list[Any], begin: int = 0, end: int | None = None,
+                 recorded_obs: np.ndarray | None = None) -> None:
         self.library = library
-        self.recorded = actions
         self.windows, self.z = encode_windows(library, actions, segments)
+        self.begin, self.end = begin, len(actions) if end is None else end
+        if not 0 <= self.begin < self.end <= len(actions):
+            raise ValueError(f"need 0 <= begin < end <= {len(actions)} steps, got begin={begin}, end={end}")
+        if recorded_obs is None and any(start < self.begin < stop for start, stop, _ in self.windows):
+            raise ValueError("begin falls inside a window: pass recorded_obs to advance its decoder to there")
+        self.recorded = actions[self.begin : self.end]
+        self.recorded_obs = recorded_obs
         self.executed: list[np.ndarray] = []
         self.predicted_lengths: list[int] = []
         self._obs: np.ndarray | None = None
         self._actions = self._run()
 
+    def _played_windows(self) -> list[tuple[int, int, int, np.ndarray]]:
+        return [(start, end, skill, z) for (start, end, skill), z in zip(self.windows, self.z, strict=True)
+                if end > self.begin and start < self.end]
+
     def _run(self) -> Any:
-        for (start, end, skill), z in zip(self.windows, self.z, strict=True):
+        for start, end, skill, z in self._played_windows():
             state = self.library.begin(skill, z[None])
+            for t in range(start, self.begin):  # the part of this window before the replay's start
+                self.library.advance(state, np.asarray(self.recorded_obs)[t][None])
+            first, last = max(start, self.begin), min(end, self.end)
             stop = end - start
-            for step in range(end - start):
+            for step in range(first - start, last - start):
                 action, progress = self.library.advance(state, np.asarray(self._obs)[None])
                 if stop == end - start and progress[0] >= self.library.progress_threshold:
                     stop = step + 1  # where the skill would have stopped itself
@@ -119,9 +138,11 @@ class ClosedLoopPlayer:
 
     def stats(self) -> list[dict[str, float]]:
         """Per-window errors of the executed actions against the recorded ones (after the replay)."""
-        executed = np.asarray(self.executed)
-        return [_window_stats(executed[start:end], self.recorded[start:end], length)
-                for (start, end, _), length in zip(self.windows, self.predicted_lengths, strict=True)]
+        executed, played = np.asarray(self.executed), []
+        for (start, end, _, _), length in zip(self._played_windows(), self.predicted_lengths, strict=False):
+            first, last = max(start, self.begin) - self.begin, min(end, self.end) - self.begin
+            played.append(_window_stats(executed[first:last], self.recorded[first:last], length))
+        return played
 
 
 def replay(order: list[str], sim_state: np.ndarray, plan: Any, robot_noise: float, seed: int) -> int:
@@ -215,7 +236,8 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
                    robot_noise: float) -> dict[str, Any]:
     """Each subtask alone, from the recorded state where the expert started it: does the library's reconstruction of
     that stretch complete it (and do the recorded actions)? Isolates a skill's accuracy from the drift a whole-episode
-    replay accumulates. Open-loop libraries; per subtask: attempts, raw and skills success rates."""
+    replay accumulates (a closed-loop library runs there as :class:`ClosedLoopPlayer` with ``begin`` / ``end``). Per
+    subtask: attempts, raw and skills success rates."""
     import torch as th
 
     from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
@@ -225,8 +247,6 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
 
     th.set_num_threads(1)
     library = SkillLibrary.load(library_path)
-    if library.closed_loop:
-        raise ValueError("--per-subtask replays open-loop libraries (a closed-loop one: use the whole-episode replay)")
     dataset = load_kitchen_dataset(dataset_path)
     by_episode: dict[int, list[Any]] = defaultdict(list)
     for segment in load_extraction(extraction_path)[0].segments:
@@ -236,17 +256,20 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
 
     envs: dict[str, Any] = {}  # one env per subtask, reused: building a kitchen costs far more than a reset
 
-    def start(name: str, state: np.ndarray, seed: int) -> Any:
+    def start(name: str, state: np.ndarray, seed: int) -> tuple[Any, np.ndarray]:
         if name not in envs:
             envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=robot_noise)
         envs[name].reset(seed=seed)
-        envs[name].set_sim_state(state)
-        return envs[name]
+        return envs[name], envs[name].set_sim_state(state)
 
-    def run(name: str, state: np.ndarray, plan: np.ndarray, seed: int) -> bool:
-        env = start(name, state, seed)
-        for action in plan:
-            env.step(action)
+    def run(name: str, state: np.ndarray, plan: Any, seed: int) -> bool:
+        env, obs = start(name, state, seed)
+        if callable(plan):
+            while (action := plan(obs)) is not None:
+                obs = env.step(action)[0]
+        else:
+            for action in plan:
+                env.step(action)
         return bool(subtask_done(env.data.qpos, name))
 
     try:
@@ -254,15 +277,19 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
             if index == episodes:
                 break
             actions = np.asarray(episode.actions, dtype=np.float32)
-            plan, _ = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
+            segments = sorted(by_episode[index], key=lambda s: s.start)
+            if not library.closed_loop:
+                plan, _ = skill_plan(library, actions, segments)
             states = np.asarray(episode.infos["sim_state"])
             for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
                 name = ALL_SUBTASKS[label]
-                if subtask_done(start(name, states[begin], 0).data.qpos, name):
+                if subtask_done(start(name, states[begin], 0)[0].data.qpos, name):
                     continue  # already done where the expert started it
+                stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, np.asarray(episode.observations))
+                           if library.closed_loop else plan[begin:end])
                 tally[name]["attempts"] += 1
                 tally[name]["raw"] += run(name, states[begin], actions[begin:end], seeds[index] + begin)
-                tally[name]["skills"] += run(name, states[begin], plan[begin:end], seeds[index] + begin)
+                tally[name]["skills"] += run(name, states[begin], stretch, seeds[index] + begin)
     finally:
         for env in envs.values():
             env.close()

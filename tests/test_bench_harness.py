@@ -90,6 +90,16 @@ def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
     for t in range(10):
         expected, _ = library.advance(state, observations[t][None])
         np.testing.assert_allclose(executed[t], np.clip(expected[0], -1, 1), rtol=1e-6)
+    # steps [5, 12) alone, from inside the first window: its decoder is first advanced over the recorded states 0-4,
+    # so on the same states it plays what the whole-episode player played there
+    stretch = replay.ClosedLoopPlayer(library, actions, segments, begin=5, end=12, recorded_obs=observations)
+    played = []
+    while (action := stretch(observations[5 + len(played)])) is not None:
+        played.append(action)
+    np.testing.assert_allclose(np.array(played), np.array(executed[5:12]), rtol=1e-6)
+    assert [w["length"] for w in stretch.stats()] == [5, 2]
+    with pytest.raises(ValueError, match="recorded_obs"):
+        replay.ClosedLoopPlayer(library, actions, segments, begin=5)
 
 
 def test_skill_plan_covers_every_step_in_windows():
@@ -216,8 +226,8 @@ def test_sweep_report_and_resume(tmp_path):
     assert replay.prior_rollouts(library, 2, max_episode_steps=25)["deterministic"]["skills"] == skills
     # a closed-loop library is replayed one decoder step per env step, over as many steps as the data
     cl_library = str(next(cache.glob("library_extract_cl_*/final_library")))
-    with pytest.raises(ValueError, match="open-loop"):
-        replay.subtask_replay(cl_library, dataset, str(next(cache.glob("extraction_*"))), 1, 0.01)
+    alone = replay.subtask_replay(cl_library, dataset, str(next(cache.glob("extraction_*"))), 1, 0.01)
+    assert alone["per_subtask"] and all(0 <= t["skills"] <= 1 for t in alone["per_subtask"].values())
     result = replay.evaluate(cl_library, dataset, str(next(cache.glob("extraction_*"))), 2, 0.01)
     assert result["episodes"] == 2 and all(0 <= r["skills"] <= 4 for r in result["results"])
     assert 1 <= result["summary"]["predicted_length"] <= 10 and result["summary"]["abs_error"] > 0
