@@ -217,8 +217,8 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
     summary = {key: float(np.mean([r[key] for r in results])) for key in ("data", "raw", "skills")}
     summary.update({key: float(np.mean([w[key] for w in windows]))
                     for key in ("abs_error", "drift", "predicted_length", "length")})
-    return {"library": library_path, "episodes": len(results), "robot_noise": robot_noise, "summary": summary,
-            "results": results}
+    return {"library": library_path, "closed_loop": library.closed_loop, "episodes": len(results),
+            "robot_noise": robot_noise, "summary": summary, "results": results}
 
 
 def _runs(labels: np.ndarray) -> list[tuple[int, int, int]]:
@@ -356,8 +356,9 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     out = evaluate(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise)
     s = out["summary"]
+    how = "closed loop, along the replayed states" if out["closed_loop"] else "open loop"
     print(f"subtasks completed of 4, mean over {out['episodes']} episodes: data {s['data']:.2f}, raw replay "
-          f"{s['raw']:.2f}, skill reconstruction {s['skills']:.2f}; decoder open loop: |error| {s['abs_error']:.3f} "
+          f"{s['raw']:.2f}, skill reconstruction {s['skills']:.2f}; decoder {how}: |error| {s['abs_error']:.3f} "
           f"per action dim, drift {s['drift']:.2f} per window, length {s['predicted_length']:.1f} predicted vs "
           f"{s['length']:.1f}")
     if args.per_subtask:
