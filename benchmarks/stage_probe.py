@@ -10,7 +10,8 @@ short skill sequences to count how often the next subtask is rewarded:
   deterministic policy at the first decision boundary where it has ``stage`` subtasks (``--model``); each try gets
   the env steps the episode has left after its start (``--episode-steps``, 280 as in the benchmark; 0: no limit);
 - ``priors``: the frozen priors sampled (``d ~ p_d``, ``z ~ p_z``, as PriorSAC's warm-up and its prior-regularised
-  policy explore), ``--decisions`` skills in a row;
+  policy explore), ``--decisions`` skills in a row; ``priors, mean z``: the same with the argument prior's mean (is its
+  spread what fails?);
 - ``skill d``: skill ``d`` forced once with ``z ~ p_z(.|s, d)``, then the priors for the remaining decisions;
 - ``skill d held`` (with ``--hold``): skill ``d`` forced for every decision, a new ``z ~ p_z(.|s, d)`` each time (a
   subtask the data does as several windows of one skill needs that skill again and again);
@@ -147,15 +148,18 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
         print(f"{len(states)} start states; {TARGET_TASKS[stage]} at distance {np.median(start_distance):.3f} from its "
               f"goal (median; done below COMPLETION_THRESHOLD)", flush=True)
 
-        def prior_action(obs: np.ndarray, forced: int | None = None) -> np.ndarray:
-            if forced is None:
+        def prior_action(obs: np.ndarray, forced: int | None = None, mean_arg: bool = False) -> np.ndarray:
+            if forced is None and not mean_arg:
                 return priors.predict_prior(obs[None])[0]
             obs_tensor, _ = priors.obs_to_tensor(obs[None])
             with th.no_grad():
-                z = priors.prior(obs_tensor).rsample_arg(th.tensor([forced]))
-            return priors.to_flat(th.tensor([forced]), z).numpy()[0]
+                dist = priors.prior(obs_tensor)
+                skill = dist.sample_skills() if forced is None else th.tensor([forced])
+                z = dist.squash(dist.mean[th.arange(1), skill]) if mean_arg else dist.rsample_arg(skill)
+            return priors.to_flat(skill, z).numpy()[0]
 
-        probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs)}
+        probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs),
+                                  "priors, mean z": lambda obs, k: prior_action(obs, mean_arg=True)}
         for skill in range(library.n_skills):
             probes[f"skill {skill}"] = lambda obs, k, d=skill: prior_action(obs, d if k == 0 else None)
         if hold:
