@@ -311,6 +311,8 @@ def test_architecture_is_defined_once_and_nested_in_the_pretraining_config():
     assert flat.model == SkillArchitecture(**{**tiny_arch, "z_dim": 3, "decoder": "closed_loop"})
     assert flat == PretrainConfig.from_dict({**flat.to_dict()})  # the flat form round-trips
     assert set(flat.to_dict()) == FLAT_KEYS_0_1  # ... and is the 0.1 form (stored configs, bench cache keys)
+    hidden = PretrainConfig.from_dict({**flat.to_dict(), "decoder_obs_exclude": [1]})  # a later field, once set
+    assert hidden.to_dict()["decoder_obs_exclude"] == (1,) and PretrainConfig.from_dict(hidden.to_dict()) == hidden
     nested = {k: v for k, v in flat.to_dict().items() if k not in arch}
     assert PretrainConfig.from_dict({**nested, "model": dataclasses.asdict(flat.model)}) == flat
     model = flat.model_config(action_dim=2, obs_spec={"type": "vector", "shape": [4]}, n_skills=3)

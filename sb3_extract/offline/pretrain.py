@@ -46,6 +46,10 @@ from sb3_extract.offline.segments import SkillWindows, check_segments, obs_spec_
 from sb3_extract.offline.training import TrainConfig, _dist_info, split_segments, train_skill_model
 from sb3_extract.skill_model import SkillArchitecture, SkillModel, SkillModelConfig
 
+#: architecture fields added after the 0.1 flat form, with their defaults (left out of :meth:`PretrainConfig.to_dict`
+#: at those values)
+ADDED_AFTER_0_1: dict[str, Any] = {"decoder_obs_exclude": ()}
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["LIBRARY_DIR", "PretrainConfig", "build_windows", "pretrain_library"]
@@ -93,9 +97,13 @@ class PretrainConfig(TrainConfig):
             raise ValueError(f"progress_threshold must be in (0, 1], got {self.progress_threshold}")
 
     def to_dict(self) -> dict[str, Any]:
-        """The flat form: every field, the architecture's at the top level (as YAML files, flags and runs store it)."""
+        """The flat form: every field, the architecture's at the top level (as YAML files, flags and runs store it).
+        Fields added after 0.1 (:data:`ADDED_AFTER_0_1`) appear only when they differ from their default, so an
+        unchanged config keeps its stored form and the cache keys made from it."""
         data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "model"}
-        return {**dataclasses.asdict(self.model), **data}
+        arch = {k: v for k, v in dataclasses.asdict(self.model).items()
+                if k not in ADDED_AFTER_0_1 or v != ADDED_AFTER_0_1[k]}
+        return {**arch, **data}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Any:
