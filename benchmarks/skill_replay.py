@@ -145,6 +145,16 @@ class ClosedLoopPlayer:
         return played
 
 
+def _play(env: Any, obs: np.ndarray, plan: Any) -> None:
+    """Run ``plan`` in ``env`` from ``obs``: an array of actions, or a function ``obs -> action`` (``None`` to stop)."""
+    if callable(plan):
+        while (action := plan(obs)) is not None:
+            obs = env.step(action)[0]
+    else:
+        for action in plan:
+            env.step(action)
+
+
 def replay(order: list[str], sim_state: np.ndarray, plan: Any, robot_noise: float, seed: int) -> int:
     """Subtasks of ``order`` completed when ``plan`` runs from ``sim_state``: an array of actions (open loop) or a
     function ``obs -> action`` (``None`` to stop) that sees every state (closed loop)."""
@@ -153,13 +163,7 @@ def replay(order: list[str], sim_state: np.ndarray, plan: Any, robot_noise: floa
     env = KitchenTaskEnv(tasks=order, max_episode_steps=None, robot_noise_ratio=robot_noise)
     try:
         env.reset(seed=seed)
-        obs = env.set_sim_state(sim_state)
-        if callable(plan):
-            while (action := plan(obs)) is not None:
-                obs = env.step(action)[0]
-        else:
-            for action in plan:
-                env.step(action)
+        _play(env, env.set_sim_state(sim_state), plan)
         return int(env.tasks_completed)
     finally:
         env.close()
@@ -264,12 +268,7 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
 
     def run(name: str, state: np.ndarray, plan: Any, seed: int) -> bool:
         env, obs = start(name, state, seed)
-        if callable(plan):
-            while (action := plan(obs)) is not None:
-                obs = env.step(action)[0]
-        else:
-            for action in plan:
-                env.step(action)
+        _play(env, obs, plan)
         return bool(subtask_done(env.data.qpos, name))
 
     try:
