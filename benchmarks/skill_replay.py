@@ -106,7 +106,7 @@ class ClosedLoopPlayer:
         if recorded_obs is None and any(start < self.begin < stop for start, stop, _ in self.windows):
             raise ValueError("begin falls inside a window: pass recorded_obs to advance its decoder to there")
         self.recorded = actions[self.begin : self.end]
-        self.recorded_obs = recorded_obs
+        self.recorded_obs = None if recorded_obs is None else np.asarray(recorded_obs)
         self.executed: list[np.ndarray] = []
         self.predicted_lengths: list[int] = []
         self._obs: np.ndarray | None = None
@@ -120,7 +120,7 @@ class ClosedLoopPlayer:
         for start, end, skill, z in self._played_windows():
             state = self.library.begin(skill, z[None])
             for t in range(start, self.begin):  # the part of this window before the replay's start
-                self.library.advance(state, np.asarray(self.recorded_obs)[t][None])
+                self.library.advance(state, self.recorded_obs[t][None])
             first, last = max(start, self.begin), min(end, self.end)
             stop = end - start
             for step in range(first - start, last - start):
@@ -280,11 +280,12 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
             if not library.closed_loop:
                 plan, _ = skill_plan(library, actions, segments)
             states = np.asarray(episode.infos["sim_state"])
+            observations = np.asarray(episode.observations)
             for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
                 name = ALL_SUBTASKS[label]
                 if subtask_done(start(name, states[begin], 0)[0].data.qpos, name):
                     continue  # already done where the expert started it
-                stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, np.asarray(episode.observations))
+                stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, observations)
                            if library.closed_loop else plan[begin:end])
                 tally[name]["attempts"] += 1
                 tally[name]["raw"] += run(name, states[begin], actions[begin:end], seeds[index] + begin)
