@@ -21,11 +21,13 @@ The loss (all terms masked so that padding never enters):
 .. math::
 
     L = \\underbrace{\\|a - \\hat a\\|^2}_{recon} + \\underbrace{(l - \\hat l)^2}_{progress}
-        + \\beta\\, KL(q(z|a,d) \\| N(0, I)) - \\sum_k \\tilde y_k \\log p_d(k | s_1) - \\log p_z(\\bar z | s_1, d),
+        + \\beta\\, KL(q(z|a,d) \\| N(0, I)) + \\gamma\\, KL(q(z|a,d) \\| \\mathrm{sg}[p_z(z | s_1, d)])
+        - \\sum_k \\tilde y_k \\log p_d(k | s_1) - \\log p_z(\\bar z | s_1, d),
     \\qquad \\tilde y = (1 - \\epsilon)\\, \\mathrm{onehot}(d) + \\epsilon / K
 
 where ``\\hat a`` is the decoder's output (free-running), ``\\bar z`` a stop-gradient sample of ``q`` (over ``u``
-when ``arg_bound`` is set), and ``\\epsilon`` the skill prior's label smoothing
+when ``arg_bound`` is set), ``\\mathrm{sg}`` a stop-gradient, ``\\gamma`` the ``prior_kl_weight`` (0 by default, the
+paper's loss) and ``\\epsilon`` the skill prior's label smoothing
 (``skill_prior_smoothing``; 0 gives the paper's ``-\\log p_d(d | s_1)``). ``n_skills=1``, ``use_progress=False`` and
 a fixed segment length give the SPiRL baseline with the same machinery.
 """
@@ -72,6 +74,12 @@ class SkillArchitecture:
     epoch."""
     beta: float = 1e-3
     """Weight of the KL term of the VAE."""
+    prior_kl_weight: float = 0.0
+    """Weight ``gamma`` of ``KL(q(u | a, d) || sg[p_z(u | s_1, d)])``: pulls the argument encoder toward what the argument
+    prior can predict from the segment's first state (the prior itself is fitted by its own term and is not moved by
+    this one). The RL policy starts as the prior and explores around it, so a skill's useful arguments must be ones the
+    prior puts mass on; with a closed-loop decoder, ``z`` otherwise keeps what the state does not determine, which the
+    prior cannot predict either. 0 gives the paper's loss."""
     skill_prior_smoothing: float = 0.1
     """Label smoothing eps of the skill prior's cross-entropy (targets (1 - eps) one-hot + eps / K). Without it, a
     skill label the state determines drives the prior's logits apart without bound (ranges of 36 nats median on the
@@ -108,6 +116,8 @@ class SkillArchitecture:
         for key in ("z_dim", "hidden_dim", "prior_hidden_dim", "prior_layers", "image_features_dim", "max_len"):
             if int(getattr(self, key)) < 1:
                 raise ValueError(f"{name}.{key} must be >= 1, got {getattr(self, key)}")
+        if not self.beta >= 0.0 or not self.prior_kl_weight >= 0.0:
+            raise ValueError(f"{name}.beta and .prior_kl_weight must be >= 0, got {self.beta} and {self.prior_kl_weight}")
         if not 0.0 <= self.skill_prior_smoothing < 1.0:
             raise ValueError(f"{name}.skill_prior_smoothing must be in [0, 1), got {self.skill_prior_smoothing}")
         if self.decoder_training not in DECODER_TRAINING_MODES:
@@ -504,14 +514,20 @@ class SkillModel(nn.Module):
         prior_mean, prior_log_std = self.arg_prior(batch["obs"])
         rows = th.arange(skill.shape[0], device=skill.device)
         # the prior models u, as the RL policy's Gaussian does (both are squashed the same way)
-        arg_prior = -gaussian_log_prob(u.detach(), prior_mean[rows, skill], prior_log_std[rows, skill]).mean()
+        prior_mean, prior_log_std = prior_mean[rows, skill], prior_log_std[rows, skill]
+        arg_prior = -gaussian_log_prob(u.detach(), prior_mean, prior_log_std).mean()
+        # how far the posterior is from what the prior predicts; logged always, trained on when prior_kl_weight > 0
+        kl_prior = gaussian_kl(mean, log_std, prior_mean.detach(), prior_log_std.detach()).mean()
 
         total = recon + progress + self.config.beta * kl + skill_prior + arg_prior
+        if self.config.prior_kl_weight > 0.0:
+            total = total + self.config.prior_kl_weight * kl_prior
         return {
             "total": total,
             "recon": recon,
             "progress": progress,
             "kl": kl,
+            "kl_prior": kl_prior,
             "skill_prior": skill_prior,
             "arg_prior": arg_prior,
         }

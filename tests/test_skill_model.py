@@ -40,7 +40,7 @@ def test_padding_never_enters_the_loss(autoregressive):
     losses_padded = model.loss(padded)
     for key in losses:
         assert th.allclose(losses[key], losses_padded[key]), key
-    assert set(losses) == {"total", "recon", "progress", "kl", "skill_prior", "arg_prior"}
+    assert set(losses) == {"total", "recon", "progress", "kl", "kl_prior", "skill_prior", "arg_prior"}
 
 
 def test_loss_is_weighted_sum_and_trains():
@@ -65,6 +65,34 @@ def test_arg_prior_gets_no_gradient_into_the_encoder():
     losses = model.loss(make_batch())
     losses["arg_prior"].backward()
     assert all(p.grad is None or p.grad.abs().sum() == 0 for p in model.encoder.parameters())
+
+
+def test_prior_kl_weight_pulls_the_encoder_toward_the_prior_and_leaves_the_prior_alone():
+    batch = make_batch()
+    plain, pulled = make_model(), make_model(prior_kl_weight=0.5)  # same seed: same weights
+    th.manual_seed(1)
+    plain_losses = plain.loss(batch)
+    th.manual_seed(1)
+    losses = pulled.loss(batch)
+    assert th.allclose(losses["total"], plain_losses["total"] + 0.5 * plain_losses["kl_prior"])
+    mean, log_std = pulled.encoder(batch["actions"], batch["mask"], batch["skill"])
+    prior_mean, prior_log_std = pulled.arg_prior(batch["obs"])
+    rows = th.arange(3)
+    expected = gaussian_kl(mean, log_std, prior_mean[rows, batch["skill"]], prior_log_std[rows, batch["skill"]]).mean()
+    assert th.allclose(losses["kl_prior"], expected)
+    losses["kl_prior"].backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in pulled.encoder.parameters())
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in pulled.arg_prior.parameters())
+    # trained on it, the posterior moves toward the (fixed) prior
+    optimizer = th.optim.Adam(pulled.encoder.parameters(), lr=1e-2)
+    first = losses["kl_prior"].item()
+    for _ in range(50):
+        optimizer.zero_grad()
+        pulled.loss(batch)["kl_prior"].backward()
+        optimizer.step()
+    assert pulled.loss(batch)["kl_prior"].item() < 0.5 * first
+    with pytest.raises(ValueError, match="prior_kl_weight"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, prior_kl_weight=-1.0)
 
 
 @pytest.mark.parametrize("autoregressive", [True, False])
