@@ -22,10 +22,12 @@ priors alone in the kitchen target task (``d ~ p_d(d|s)``, ``z ~ p_z(z|s,d)`` sq
 the priors' mode): the policy PriorSAC starts from, so the returns its exploration begins with. With
 ``--per-subtask`` it also replays each subtask alone, from the recorded state where the expert started it (the recorded
 actions and the library's reconstruction of the same stretch; closed-loop libraries included): a skill's accuracy
-without the drift a whole-episode replay accumulates::
+without the drift a whole-episode replay accumulates. With ``--z-source prior`` every window gets the argument prior's
+mean at its recorded first state instead of the encoder's argument: the data's skills, timing and states with the
+arguments the priors propose, which separates a wrong argument prior from a wrong skill choice::
 
     python benchmarks/skill_replay.py --library LIB --dataset DATASET --extraction EXTRACTION [--episodes 10]
-        [--prior-episodes 20] [--per-subtask] [--robot-noise 0.01] [--json out.json]
+        [--prior-episodes 20] [--per-subtask] [--z-source prior] [--robot-noise 0.01] [--json out.json]
 
 ``DATASET`` is a kitchen Minari folder from ``sb3_extract.envs.kitchen_data`` (it records ``sim_state`` and
 ``subtask`` in its infos); ``EXTRACTION`` the folder ``sb3-extract extract`` wrote for it (``benchmarks/run.py``
@@ -49,19 +51,31 @@ if str(REPO) not in sys.path:  # `python benchmarks/skill_replay.py` from a chec
     sys.path.insert(0, str(REPO))
 
 
-def encode_windows(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[list[tuple[int, int, int]], np.ndarray]:
+def encode_windows(library: Any, actions: np.ndarray, segments: list[Any], z_source: str = "encoder",
+                   observations: np.ndarray | None = None) -> tuple[list[tuple[int, int, int]], np.ndarray]:
     """The episode's segments cut into windows of the library's maximum length, ``(start, end, skill)``, and the
-    argument the library's encoder gives each (posterior mean, in the decoder's space), all windows in one batch."""
+    argument of each in the decoder's space, all windows in one batch: the encoder's posterior mean of the window's
+    actions (``z_source="encoder"``), or the argument prior's mean at the window's recorded first observation
+    (``z_source="prior"``: what the priors would propose for the data's skill there; needs ``observations``)."""
     import torch as th
 
     max_len = library.max_skill_len
     windows = [(start, min(start + max_len, s.end), s.skill) for s in segments for start in range(s.start, s.end, max_len)]
+    skills = th.as_tensor([skill for _, _, skill in windows])
+    if z_source == "prior":
+        if observations is None:
+            raise ValueError("z_source='prior' needs the episode's recorded observations")
+        first_obs = th.as_tensor(np.asarray(observations)[[start for start, _, _ in windows]], dtype=th.float32)
+        with th.no_grad():
+            mean, _ = library.model.arg_prior(first_obs)
+            return windows, library.model.config.squash(mean[th.arange(len(windows)), skills]).numpy()
+    if z_source != "encoder":
+        raise ValueError(f"z_source must be 'encoder' or 'prior', got {z_source!r}")
     padded = np.zeros((len(windows), max_len, actions.shape[1]), dtype=np.float32)
     mask = np.zeros((len(windows), max_len), dtype=bool)
     for row, (start, end, _) in enumerate(windows):
         padded[row, : end - start] = actions[start:end]
         mask[row, : end - start] = True
-    skills = th.as_tensor([skill for _, _, skill in windows])
     z = library.model.encode(th.from_numpy(padded), th.from_numpy(mask), skills)
     return windows, z.numpy()
 
@@ -72,11 +86,13 @@ def _window_stats(executed: np.ndarray, recorded: np.ndarray, predicted_length: 
             "predicted_length": predicted_length, "length": len(recorded)}
 
 
-def skill_plan(library: Any, actions: np.ndarray, segments: list[Any]) -> tuple[np.ndarray, list[dict[str, float]]]:
+def skill_plan(library: Any, actions: np.ndarray, segments: list[Any], z_source: str = "encoder",
+               observations: np.ndarray | None = None) -> tuple[np.ndarray, list[dict[str, float]]]:
     """The episode's actions as an open-loop library reconstructs them, window by window, and per-window error
-    statistics. All windows of the episode go through the encoder in one batch and through the decoder in one batch.
+    statistics. All windows of the episode go through the encoder (or the argument prior, see :func:`encode_windows`)
+    in one batch and through the decoder in one batch.
     """
-    windows, z = encode_windows(library, actions, segments)
+    windows, z = encode_windows(library, actions, segments, z_source, observations)
     decoded, progress = library.decode(np.array([skill for _, _, skill in windows]), z)
     planned, stats = [], []
     for row, (start, end, _) in enumerate(windows):
@@ -94,12 +110,13 @@ class ClosedLoopPlayer:
     ``begin`` / ``end``: play only the episode's steps ``[begin, end)`` (a replay started from the recorded state at
     ``begin``). A window that began before ``begin`` is first advanced over the ``recorded_obs`` of its earlier steps,
     so its decoder's state is the one it would have had: the closed-loop counterpart of cutting an open-loop plan.
+    ``z_source``: where the windows' arguments come from (:func:`encode_windows`; ``"prior"`` reads ``recorded_obs``).
     """
 
     def __init__(self, library: Any, actions: np.ndarray, segments: list[Any], begin: int = 0, end: int | None = None,
-                 recorded_obs: np.ndarray | None = None) -> None:
+                 recorded_obs: np.ndarray | None = None, z_source: str = "encoder") -> None:
         self.library = library
-        self.windows, self.z = encode_windows(library, actions, segments)
+        self.windows, self.z = encode_windows(library, actions, segments, z_source, recorded_obs)
         self.begin, self.end = begin, len(actions) if end is None else end
         if not 0 <= self.begin < self.end <= len(actions):
             raise ValueError(f"need 0 <= begin < end <= {len(actions)} steps, got begin={begin}, end={end}")
@@ -175,8 +192,10 @@ def episode_seeds(dataset: Any) -> list[int]:
     return [index if m.get("seed") is None else int(m["seed"]) for index, m in enumerate(metadata)]
 
 
-def evaluate(library_path: str, dataset_path: str, extraction_path: str, episodes: int, robot_noise: float) -> dict:
-    """Replay the first ``episodes`` complete-order episodes; returns per-episode results and the means."""
+def evaluate(library_path: str, dataset_path: str, extraction_path: str, episodes: int, robot_noise: float,
+             z_source: str = "encoder") -> dict:
+    """Replay the first ``episodes`` complete-order episodes; returns per-episode results and the means
+    (``z_source``: the windows' arguments, see :func:`encode_windows`)."""
     import torch as th
 
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
@@ -204,10 +223,11 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
         order = [ALL_SUBTASKS[s] for s in subtasks]
         actions = np.asarray(episode.actions, dtype=np.float32)
         segments = sorted(by_episode[index], key=lambda s: s.start)
+        observations = np.asarray(episode.observations)
         if library.closed_loop:
-            plan: Any = ClosedLoopPlayer(library, actions, segments)
+            plan: Any = ClosedLoopPlayer(library, actions, segments, recorded_obs=observations, z_source=z_source)
         else:
-            plan, stats = skill_plan(library, actions, segments)
+            plan, stats = skill_plan(library, actions, segments, z_source, observations)
         sim_state = np.asarray(episode.infos["sim_state"][0])
         results.append({
             "episode": index, "order": order, "data": int(episode.infos["tasks_completed"][-1]),
@@ -221,7 +241,7 @@ def evaluate(library_path: str, dataset_path: str, extraction_path: str, episode
     summary = {key: float(np.mean([r[key] for r in results])) for key in ("data", "raw", "skills")}
     summary.update({key: float(np.mean([w[key] for w in windows]))
                     for key in ("abs_error", "drift", "predicted_length", "length")})
-    return {"library": library_path, "closed_loop": library.closed_loop, "episodes": len(results),
+    return {"library": library_path, "closed_loop": library.closed_loop, "z_source": z_source, "episodes": len(results),
             "robot_noise": robot_noise, "summary": summary, "results": results}
 
 
@@ -237,7 +257,7 @@ def _runs(labels: np.ndarray) -> list[tuple[int, int, int]]:
 
 
 def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, episodes: int,
-                   robot_noise: float) -> dict[str, Any]:
+                   robot_noise: float, z_source: str = "encoder") -> dict[str, Any]:
     """Each subtask alone, from the recorded state where the expert started it: does the library's reconstruction of
     that stretch complete it (and do the recorded actions)? Isolates a skill's accuracy from the drift a whole-episode
     replay accumulates (a closed-loop library runs there as :class:`ClosedLoopPlayer` with ``begin`` / ``end``). Per
@@ -277,15 +297,15 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
                 break
             actions = np.asarray(episode.actions, dtype=np.float32)
             segments = sorted(by_episode[index], key=lambda s: s.start)
-            if not library.closed_loop:
-                plan, _ = skill_plan(library, actions, segments)
             states = np.asarray(episode.infos["sim_state"])
             observations = np.asarray(episode.observations)
+            if not library.closed_loop:
+                plan, _ = skill_plan(library, actions, segments, z_source, observations)
             for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
                 name = ALL_SUBTASKS[label]
                 if subtask_done(start(name, states[begin], 0)[0].data.qpos, name):
                     continue  # already done where the expert started it
-                stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, observations)
+                stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, observations, z_source)
                            if library.closed_loop else plan[begin:end])
                 tally[name]["attempts"] += 1
                 tally[name]["raw"] += run(name, states[begin], actions[begin:end], seeds[index] + begin)
@@ -349,20 +369,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--robot-noise", type=float, default=0.01, help="robot_noise_ratio of the replay env")
     parser.add_argument("--per-subtask", action="store_true",
                         help="also replay each subtask alone from the recorded state where it starts")
+    parser.add_argument("--z-source", choices=("encoder", "prior"), default="encoder",
+                        help="the windows' arguments: the encoder's (the data's own) or the argument prior's mean at "
+                             "each window's recorded first state (the data's skills with the priors' arguments)")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.prior_episodes < 0:
         raise SystemExit("--episodes must be >= 1 and --prior-episodes >= 0")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    out = evaluate(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise)
+    out = evaluate(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise, args.z_source)
     s = out["summary"]
     how = "closed loop, along the replayed states" if out["closed_loop"] else "open loop"
+    how += ", arguments from the prior" if args.z_source == "prior" else ""
     print(f"subtasks completed of 4, mean over {out['episodes']} episodes: data {s['data']:.2f}, raw replay "
           f"{s['raw']:.2f}, skill reconstruction {s['skills']:.2f}; decoder {how}: |error| {s['abs_error']:.3f} "
           f"per action dim, drift {s['drift']:.2f} per window, length {s['predicted_length']:.1f} predicted vs "
           f"{s['length']:.1f}")
     if args.per_subtask:
-        out["subtasks"] = subtask_replay(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise)
+        out["subtasks"] = subtask_replay(args.library, args.dataset, args.extraction, args.episodes, args.robot_noise,
+                                         args.z_source)
         for name, t in out["subtasks"]["per_subtask"].items():
             print(f"{name}: alone from its recorded start, {t['attempts']} attempts: raw {t['raw']:.2f}, "
                   f"skills {t['skills']:.2f}")

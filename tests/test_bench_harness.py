@@ -102,6 +102,35 @@ def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
         replay.ClosedLoopPlayer(library, actions, segments, begin=5)
 
 
+def test_windows_take_the_argument_prior_mean_at_their_first_recorded_state():
+    import numpy as np
+    import torch as th
+    from gymnasium import spaces
+
+    from sb3_extract.offline.cluster import Segment
+    from sb3_extract.testing import make_tiny_library
+
+    replay = _load_script("skill_replay.py")
+    library = make_tiny_library(spaces.Box(-1, 1, (4,)), spaces.Box(-1, 1, (9,)), n_skills=2, max_len=10)
+    actions = np.random.default_rng(0).uniform(-1, 1, (14, 9)).astype(np.float32)
+    observations = np.random.default_rng(1).normal(size=(15, 4)).astype(np.float32)
+    segments = [Segment(0, 0, 12, 1), Segment(0, 12, 14, 0)]
+    windows, z = replay.encode_windows(library, actions, segments, "prior", observations)
+    assert windows == [(0, 10, 1), (10, 12, 1), (12, 14, 0)]
+    with th.no_grad():
+        mean, _ = library.model.arg_prior(th.as_tensor(observations[[0, 10, 12]]))
+    expected = library.model.config.squash(mean[[0, 1, 2], [1, 1, 0]]).numpy()
+    np.testing.assert_allclose(z, expected, rtol=1e-6)
+    _, encoded = replay.encode_windows(library, actions, segments)
+    assert not np.allclose(z, encoded)  # not the encoder's
+    plan, _ = replay.skill_plan(library, actions, segments, "prior", observations)
+    assert plan.shape == actions.shape
+    with pytest.raises(ValueError, match="observations"):
+        replay.encode_windows(library, actions, segments, "prior")
+    with pytest.raises(ValueError, match="z_source"):
+        replay.encode_windows(library, actions, segments, "posterior", observations)
+
+
 def test_skill_plan_covers_every_step_in_windows():
     # a 23-step segment and a 4-step one, max length 10: windows 10 + 10 + 3 and 4, in order, as many steps as the data
     import numpy as np
