@@ -162,6 +162,56 @@ class ClosedLoopPlayer:
         return played
 
 
+class PriorPlayer:
+    """The library's priors in their mode, from wherever the replay stands: at each decision ``d = argmax p_d(d|s)``
+    and ``z = squash(mean p_z(.|s, d))``, run until the skill stops itself (predicted progress or maximum length), for
+    ``steps`` env steps in all (``player(obs) -> action``, ``None`` at the end). The deterministic policy PriorSAC
+    starts from, on the data's own states (vector observations)."""
+
+    def __init__(self, library: Any, steps: int) -> None:
+        self.library, self.steps = library, steps
+        self.skills: list[int] = []
+        self._obs: np.ndarray | None = None
+        self._actions = self._run()
+
+    def _decide(self) -> tuple[int, np.ndarray]:
+        import torch as th
+
+        model = self.library.model
+        obs = th.as_tensor(np.asarray(self._obs, dtype=np.float32)[None])
+        with th.no_grad():
+            skill = int(model.skill_prior(obs).argmax(-1)[0])
+            mean, _ = model.arg_prior(obs)
+            z = model.config.squash(mean[0, skill]).numpy()
+        self.skills.append(skill)
+        return skill, z
+
+    def _run(self) -> Any:
+        library, done = self.library, 0
+        low, high = library.action_low, library.action_high
+        while done < self.steps:
+            skill, z = self._decide()
+            if library.closed_loop:
+                state = library.begin(skill, z[None])
+                for _ in range(library.max_skill_len):
+                    action, progress = library.advance(state, np.asarray(self._obs)[None])
+                    done += 1
+                    yield np.clip(action[0], low, high)
+                    if done >= self.steps or (library.config.use_progress and progress[0] >= library.progress_threshold):
+                        break
+            else:
+                actions, progress = library.decode(skill, z)
+                for action in actions[0, : library.skill_length(progress[0])]:
+                    done += 1
+                    yield np.clip(action, low, high)
+                    if done >= self.steps:
+                        break
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray | None:
+        self._obs = obs
+        return next(self._actions, None)
+
+
 def _play(env: Any, obs: np.ndarray, plan: Any) -> None:
     """Run ``plan`` in ``env`` from ``obs``: an array of actions, or a function ``obs -> action`` (``None`` to stop)."""
     if callable(plan):
@@ -260,8 +310,9 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
                    robot_noise: float, z_source: str = "encoder") -> dict[str, Any]:
     """Each subtask alone, from the recorded state where the expert started it: does the library's reconstruction of
     that stretch complete it (and do the recorded actions)? Isolates a skill's accuracy from the drift a whole-episode
-    replay accumulates (a closed-loop library runs there as :class:`ClosedLoopPlayer` with ``begin`` / ``end``). Per
-    subtask: attempts, raw and skills success rates."""
+    replay accumulates (a closed-loop library runs there as :class:`ClosedLoopPlayer` with ``begin`` / ``end``). And do
+    the priors alone (:class:`PriorPlayer`, given the stretch's length plus one skill)? Per subtask: attempts, raw,
+    skills and priors success rates."""
     import torch as th
 
     from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
@@ -276,7 +327,7 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
     for segment in load_extraction(extraction_path)[0].segments:
         by_episode[segment.trajectory].append(segment)
     seeds = episode_seeds(dataset)
-    tally: dict[str, dict[str, int]] = defaultdict(lambda: {"attempts": 0, "raw": 0, "skills": 0})
+    tally: dict[str, dict[str, int]] = defaultdict(lambda: {"attempts": 0, "raw": 0, "skills": 0, "priors": 0})
 
     envs: dict[str, Any] = {}  # one env per subtask, reused: building a kitchen costs far more than a reset
 
@@ -310,10 +361,12 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
                 tally[name]["attempts"] += 1
                 tally[name]["raw"] += run(name, states[begin], actions[begin:end], seeds[index] + begin)
                 tally[name]["skills"] += run(name, states[begin], stretch, seeds[index] + begin)
+                priors = PriorPlayer(library, end - begin + library.max_skill_len)
+                tally[name]["priors"] += run(name, states[begin], priors, seeds[index] + begin)
     finally:
         for env in envs.values():
             env.close()
-    per_subtask = {name: {"attempts": t["attempts"], "raw": t["raw"] / t["attempts"], "skills": t["skills"] / t["attempts"]}
+    per_subtask = {name: {"attempts": t["attempts"], **{key: t[key] / t["attempts"] for key in ("raw", "skills", "priors")}}
                    for name, t in sorted(tally.items())}
     return {"library": library_path, "episodes": min(episodes, dataset.total_episodes), "per_subtask": per_subtask}
 
@@ -390,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
                                          args.z_source)
         for name, t in out["subtasks"]["per_subtask"].items():
             print(f"{name}: alone from its recorded start, {t['attempts']} attempts: raw {t['raw']:.2f}, "
-                  f"skills {t['skills']:.2f}")
+                  f"skills {t['skills']:.2f}, priors alone (mode) {t['priors']:.2f}")
     if args.prior_episodes:
         out["priors"] = prior_rollouts(args.library, args.prior_episodes)
         p = out["priors"]

@@ -131,6 +131,37 @@ def test_windows_take_the_argument_prior_mean_at_their_first_recorded_state():
         replay.encode_windows(library, actions, segments, "posterior", observations)
 
 
+@pytest.mark.parametrize("decoder", ["open_loop", "closed_loop"])
+def test_prior_player_runs_the_priors_mode_until_each_skill_stops_itself(decoder):
+    import numpy as np
+    import torch as th
+    from gymnasium import spaces
+
+    from sb3_extract.testing import make_tiny_library
+
+    replay = _load_script("skill_replay.py")
+    library = make_tiny_library(spaces.Box(-1, 1, (4,)), spaces.Box(-1, 1, (9,)), n_skills=2, max_len=10,
+                                decoder=decoder)
+    observations = np.random.default_rng(1).normal(size=(40, 4)).astype(np.float32)
+    player = replay.PriorPlayer(library, steps=25)
+    executed = []
+    while (action := player(observations[len(executed)])) is not None:
+        executed.append(action)
+    assert len(executed) == 25 and len(player.skills) >= 3  # skills of at most 10 steps
+    model = library.model
+    with th.no_grad():
+        first = th.as_tensor(observations[:1])
+        skill = int(model.skill_prior(first).argmax(-1)[0])
+        z = model.config.squash(model.arg_prior(first)[0][0, skill]).numpy()
+    assert player.skills[0] == skill
+    if decoder == "closed_loop":
+        state = library.begin(skill, z[None])
+        expected = [library.advance(state, observations[t][None])[0][0] for t in range(3)]
+    else:
+        expected = list(library.decode(skill, z)[0][0, :3])
+    np.testing.assert_allclose(np.array(executed[:3]), np.clip(np.array(expected), -1, 1), rtol=1e-5)
+
+
 def test_skill_plan_covers_every_step_in_windows():
     # a 23-step segment and a 4-step one, max length 10: windows 10 + 10 + 3 and 4, in order, as many steps as the data
     import numpy as np
@@ -242,7 +273,7 @@ def test_sweep_report_and_resume(tmp_path):
     assert 1 <= summary["predicted_length"] <= 10 and 1 <= summary["length"] <= 10 and summary["abs_error"] > 0
     # each subtask alone from the recorded state where the expert started it
     alone = replay.subtask_replay(library, dataset, str(next(cache.glob("extraction_*"))), 2, 0.01)
-    assert alone["per_subtask"] and all(t["attempts"] >= 1 and 0 <= t["raw"] <= 1 and 0 <= t["skills"] <= 1
+    assert alone["per_subtask"] and all(t["attempts"] >= 1 and all(0 <= t[k] <= 1 for k in ("raw", "skills", "priors"))
                                         for t in alone["per_subtask"].values())
     assert replay._runs(np.array([5, 5, -1, 2, 2, 2])) == [(0, 2, 5), (3, 6, 2)]
     # the priors alone, as PriorSAC starts: sampled and mode, reproducible per env seed
