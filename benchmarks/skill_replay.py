@@ -312,7 +312,8 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
     that stretch complete it (and do the recorded actions)? Isolates a skill's accuracy from the drift a whole-episode
     replay accumulates (a closed-loop library runs there as :class:`ClosedLoopPlayer` with ``begin`` / ``end``). And do
     the priors alone (:class:`PriorPlayer`, given the stretch's length plus one skill)? Per subtask: attempts, raw,
-    skills and priors success rates."""
+    skills and priors success rates; per attempt (``attempts``): the subtasks the episode had done before it (its
+    context) and the three results."""
     import torch as th
 
     from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
@@ -328,6 +329,7 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
         by_episode[segment.trajectory].append(segment)
     seeds = episode_seeds(dataset)
     tally: dict[str, dict[str, int]] = defaultdict(lambda: {"attempts": 0, "raw": 0, "skills": 0, "priors": 0})
+    attempts: list[dict[str, Any]] = []  # one per attempt: episode, subtask, the subtasks done before it, results
 
     envs: dict[str, Any] = {}  # one env per subtask, reused: building a kitchen costs far more than a reset
 
@@ -352,23 +354,31 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
             observations = np.asarray(episode.observations)
             if not library.closed_loop:
                 plan, _ = skill_plan(library, actions, segments, z_source, observations)
+            done_before: list[str] = []
             for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
                 name = ALL_SUBTASKS[label]
+                after = list(done_before)
+                done_before.append(name)
                 if subtask_done(start(name, states[begin], 0)[0].data.qpos, name):
                     continue  # already done where the expert started it
                 stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, observations, z_source)
                            if library.closed_loop else plan[begin:end])
+                seed = seeds[index] + begin
+                attempt = {"episode": index, "subtask": name, "after": after,
+                           "raw": run(name, states[begin], actions[begin:end], seed),
+                           "skills": run(name, states[begin], stretch, seed),
+                           "priors": run(name, states[begin], PriorPlayer(library, end - begin + library.max_skill_len), seed)}
+                attempts.append(attempt)
                 tally[name]["attempts"] += 1
-                tally[name]["raw"] += run(name, states[begin], actions[begin:end], seeds[index] + begin)
-                tally[name]["skills"] += run(name, states[begin], stretch, seeds[index] + begin)
-                priors = PriorPlayer(library, end - begin + library.max_skill_len)
-                tally[name]["priors"] += run(name, states[begin], priors, seeds[index] + begin)
+                for key in ("raw", "skills", "priors"):
+                    tally[name][key] += attempt[key]
     finally:
         for env in envs.values():
             env.close()
     per_subtask = {name: {"attempts": t["attempts"], **{key: t[key] / t["attempts"] for key in ("raw", "skills", "priors")}}
                    for name, t in sorted(tally.items())}
-    return {"library": library_path, "episodes": min(episodes, dataset.total_episodes), "per_subtask": per_subtask}
+    return {"library": library_path, "episodes": min(episodes, dataset.total_episodes), "per_subtask": per_subtask,
+            "attempts": attempts}
 
 
 def prior_rollouts(library_path: str, episodes: int, max_episode_steps: int = 280, seed: int = 0) -> dict[str, Any]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import importlib.util
+import itertools
 import os
 import subprocess
 import sys
@@ -276,6 +277,10 @@ def test_sweep_report_and_resume(tmp_path):
     assert alone["per_subtask"] and all(t["attempts"] >= 1 and all(0 <= t[k] <= 1 for k in ("raw", "skills", "priors"))
                                         for t in alone["per_subtask"].values())
     assert replay._runs(np.array([5, 5, -1, 2, 2, 2])) == [(0, 2, 5), (3, 6, 2)]
+    assert len(alone["attempts"]) == sum(t["attempts"] for t in alone["per_subtask"].values())
+    for a, b in itertools.pairwise(alone["attempts"]):  # each attempt's context: what its episode did before
+        if a["episode"] == b["episode"]:
+            assert b["after"][: len(a["after"]) + 1] == a["after"] + [a["subtask"]]
     # the priors alone, as PriorSAC starts: sampled and mode, reproducible per env seed
     priors = replay.prior_rollouts(library, 2, max_episode_steps=25)
     assert priors["episodes"] == 2
