@@ -78,8 +78,8 @@ class SkillArchitecture:
     """Weight ``gamma`` of ``KL(q(u | a, d) || sg[p_z(u | s_1, d)])``: pulls the argument encoder toward what the argument
     prior can predict from the segment's first state (the prior itself is fitted by its own term and is not moved by
     this one). The RL policy starts as the prior and explores around it, so a skill's useful arguments must be ones the
-    prior puts mass on; with a closed-loop decoder, ``z`` otherwise keeps what the state does not determine, which the
-    prior cannot predict either. 0 gives the paper's loss."""
+    prior puts mass on. 0 gives the paper's loss; on the kitchen, 0.01 did not change what RL reached with closed-loop
+    skills (``docs/benchmarks.md``, item 9)."""
     skill_prior_smoothing: float = 0.1
     """Label smoothing eps of the skill prior's cross-entropy (targets (1 - eps) one-hot + eps / K). Without it, a
     skill label the state determines drives the prior's logits apart without bound (ranges of 36 nats median on the
