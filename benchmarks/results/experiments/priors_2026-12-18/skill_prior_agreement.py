@@ -31,6 +31,9 @@ for lib_path in sys.argv[3:]:
         picked = logits.argmax(-1).numpy()
         for (st, label), p in zip(starts, picked):
             name = ALL_SUBTASKS[sub[st]] if sub[st] >= 0 else "none"
+            if name in ("kettle", "microwave"):  # split by context: what the episode did before
+                before = [ALL_SUBTASKS[s] for s in dict.fromkeys(sub[:st].tolist()) if s >= 0 and ALL_SUBTASKS[s] != name]
+                name = f"{name} after {'+'.join(before) or '-'}"
             tally[name][0] += int(p == label)
             tally[name][1] += 1
     total = sum(v[0] for v in tally.values()) / sum(v[1] for v in tally.values())
