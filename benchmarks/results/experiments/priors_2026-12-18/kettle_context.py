@@ -1,8 +1,10 @@
 """In which context does the data do the kettle? Episodes by what was done before the kettle; the per-subtask replay's
 kettle attempts (first 40 episodes) by the same split."""
-import json, sys
+import sys
 from collections import Counter
+
 import numpy as np
+
 from sb3_extract.envs.kitchen import ALL_SUBTASKS
 from sb3_extract.envs.kitchen_data import load_kitchen_dataset
 

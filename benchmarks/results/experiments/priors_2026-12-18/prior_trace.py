@@ -7,6 +7,7 @@ import numpy as np
 
 sys.path.insert(0, "benchmarks")
 import skill_replay as replay  # noqa: E402
+
 from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done  # noqa: E402
 from sb3_extract.envs.kitchen_data import load_kitchen_dataset  # noqa: E402
 from sb3_extract.library import SkillLibrary  # noqa: E402
@@ -16,6 +17,7 @@ data, extraction, lib_path, target = sys.argv[1:5]
 episodes = int(sys.argv[5]) if len(sys.argv) > 5 else 12
 library = SkillLibrary.load(lib_path)
 import os  # noqa: E402
+
 library.progress_threshold = float(os.environ.get("THRESHOLD", library.progress_threshold))
 dataset = load_kitchen_dataset(data)
 segs = defaultdict(list)
@@ -32,8 +34,8 @@ for index, ep in enumerate(dataset.iterate_episodes()):
     for begin, end, label in replay._runs(sub):
         if ALL_SUBTASKS[label] != target:
             continue
-        data_segs = [(max(s.start, begin) - begin, min(s.end, end) - begin, s.skill) for s in sorted(segs[index], key=lambda s: s.start)
-                     if s.end > begin and s.start < end]
+        data_segs = [(max(s.start, begin) - begin, min(s.end, end) - begin, s.skill)
+                     for s in sorted(segs[index], key=lambda s: s.start) if s.end > begin and s.start < end]
         env.reset(seed=seeds[index] + begin)
         obs = env.set_sim_state(states[begin])
         player = replay.PriorPlayer(library, end - begin + library.max_skill_len)
@@ -43,8 +45,9 @@ for index, ep in enumerate(dataset.iterate_episodes()):
                 starts.append(steps)
             obs = env.step(action)[0]
             steps += 1
-        runs = [(k, b - a) for k, a, b in zip(player.skills, starts, starts[1:] + [steps])]
+        runs = [(k, b - a) for k, a, b in zip(player.skills, starts, starts[1:] + [steps], strict=True)]
         tally.append(subtask_done(env.data.qpos, target))
         print(f"ep {index} {target} {end - begin} steps, done {subtask_done(env.data.qpos, target)}: "
               f"data {[(k, b - a) for a, b, k in data_segs]} priors {runs}")
-print(f"{target}: priors' mode from the recorded starts, threshold {library.progress_threshold}: {np.mean(tally):.2f} of {len(tally)}")
+print(f"{target}: priors' mode from the recorded starts, threshold {library.progress_threshold}: "
+      f"{np.mean(tally):.2f} of {len(tally)}")

@@ -29,7 +29,7 @@ for lib_path in sys.argv[3:]:
         with th.no_grad():
             logits = lib.model.skill_prior(th.as_tensor(obs[[st for st, _ in starts]]))
         picked = logits.argmax(-1).numpy()
-        for (st, label), p in zip(starts, picked):
+        for (st, label), p in zip(starts, picked, strict=True):
             name = ALL_SUBTASKS[sub[st]] if sub[st] >= 0 else "none"
             if name in ("kettle", "microwave"):  # split by context: what the episode did before
                 before = [ALL_SUBTASKS[s] for s in dict.fromkeys(sub[:st].tolist()) if s >= 0 and ALL_SUBTASKS[s] != name]
