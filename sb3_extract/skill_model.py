@@ -103,16 +103,23 @@ class SkillArchitecture:
     the kitchen, ``[9, ..., 17]`` hides the robot's joint velocities: under velocity control they reveal the previous
     action, which a decoder trained on recorded states can copy instead of reading ``z`` (the copycat problem of
     behaviour cloning from observation histories)."""
+    prior_obs_exclude: tuple[int, ...] = ()
+    """With a vector observation: the indices of it that the two priors (and so the RL policy, which starts as a copy
+    of them) do not see (empty: all of it). For the kitchen, ``[9, ..., 17]`` hides the robot's joint velocities, from
+    which a prior trained on recorded states reads the skill's argument (they repeat the previous action) and which
+    differ along the policy's own trajectories (``docs/benchmarks.md``, item 10)."""
 
     def __post_init__(self) -> None:
         name = type(self).__name__
-        exclude = tuple(int(i) for i in self.decoder_obs_exclude)  # YAML and JSON give lists
-        if any(i < 0 for i in exclude) or len(set(exclude)) != len(exclude):
-            raise ValueError(f"{name}.decoder_obs_exclude must hold distinct indices >= 0, got {list(exclude)}")
+        for key in ("decoder_obs_exclude", "prior_obs_exclude"):
+            indices = tuple(int(i) for i in getattr(self, key))  # YAML and JSON give lists
+            if any(i < 0 for i in indices) or len(set(indices)) != len(indices):
+                raise ValueError(f"{name}.{key} must hold distinct indices >= 0, got {list(indices)}")
+            object.__setattr__(self, key, indices)
+        exclude = self.decoder_obs_exclude
         if exclude and self.decoder != "closed_loop":
             raise ValueError(f"{name}.decoder_obs_exclude only applies to decoder='closed_loop' (an open-loop decoder "
                              "sees no observation); drop it or set decoder: closed_loop")
-        object.__setattr__(self, "decoder_obs_exclude", exclude)
         for key in ("z_dim", "hidden_dim", "prior_hidden_dim", "prior_layers", "image_features_dim", "max_len"):
             if int(getattr(self, key)) < 1:
                 raise ValueError(f"{name}.{key} must be >= 1, got {getattr(self, key)}")
@@ -156,13 +163,16 @@ class SkillModelConfig(SkillArchitecture):
             raise ValueError(f"SkillModelConfig.cond_dim must be >= 0, got {self.cond_dim}")
         if self.arg_bound is not None and not self.arg_bound > 0:
             raise ValueError(f"SkillModelConfig.arg_bound must be > 0 or None, got {self.arg_bound}")
-        if self.decoder_obs_exclude:
+        for key in ("decoder_obs_exclude", "prior_obs_exclude"):
+            exclude = getattr(self, key)
+            if not exclude:
+                continue
             if self.obs_spec.get("type") != "vector" or len(self.obs_spec["shape"]) != 1:
-                raise ValueError("SkillModelConfig.decoder_obs_exclude needs a flat vector observation, got the spec "
+                raise ValueError(f"SkillModelConfig.{key} needs a flat vector observation, got the spec "
                                  f"{self.obs_spec}; hide parts of image or dict observations in the env instead")
             size = int(self.obs_spec["shape"][0])
-            if max(self.decoder_obs_exclude) >= size or len(self.decoder_obs_exclude) >= size:
-                raise ValueError(f"SkillModelConfig.decoder_obs_exclude {list(self.decoder_obs_exclude)} must be "
+            if max(exclude) >= size or len(exclude) >= size:
+                raise ValueError(f"SkillModelConfig.{key} {list(exclude)} must be "
                                  f"indices of the {size}-d observation that leave at least one of it visible")
 
     @property
@@ -199,32 +209,55 @@ def gaussian_log_prob(x: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.T
     return th.distributions.Normal(mean, log_std.exp()).log_prob(x).sum(dim=-1)
 
 
-class SkillPrior(nn.Module):
+def kept_indices(config: SkillModelConfig, exclude: tuple[int, ...]) -> th.Tensor | None:
+    """Indices of a flat vector observation left after ``exclude`` (``None``: keep all of it)."""
+    if not exclude:
+        return None
+    hidden = set(exclude)
+    return th.tensor([i for i in range(int(config.obs_spec["shape"][0])) if i not in hidden], dtype=th.long)
+
+
+class _PriorInput(nn.Module):
+    """Base of the two priors: their observation encoder (``obs_encoder``, as in libraries written before) and the
+    ``prior_obs_exclude`` entries of a vector observation left out of its features."""
+
+    def __init__(self, config: SkillModelConfig) -> None:
+        super().__init__()
+        self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim)
+        self.obs_keep: th.Tensor | None
+        # derived from the config: not in the state dict, so the weights' names stay those of libraries written before
+        self.register_buffer("obs_keep", kept_indices(config, config.prior_obs_exclude), persistent=False)
+        self.n_features = int(self.obs_encoder.out_dim) if self.obs_keep is None else len(self.obs_keep)
+
+    def features(self, obs: TensorObs) -> th.Tensor:
+        out = self.obs_encoder(obs)
+        return out if self.obs_keep is None else out.index_select(-1, self.obs_keep)
+
+
+class SkillPrior(_PriorInput):
     """``p_d(d | s)``: logits over the K skills from an observation."""
 
     def __init__(self, config: SkillModelConfig) -> None:
-        super().__init__()
-        self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim)
-        self.net = mlp(self.obs_encoder.out_dim, config.n_skills, config.prior_hidden_dim, config.prior_layers)
+        super().__init__(config)
+        self.net = mlp(self.n_features, config.n_skills, config.prior_hidden_dim, config.prior_layers)
 
     def forward(self, obs: TensorObs) -> th.Tensor:
         """:return: logits of shape (B, K)"""
-        return self.net(self.obs_encoder(obs))
+        return self.net(self.features(obs))
 
 
-class ArgumentPrior(nn.Module):
+class ArgumentPrior(_PriorInput):
     """``p_z(z | s, d)``: one diagonal Gaussian per skill, all K computed at once."""
 
     def __init__(self, config: SkillModelConfig) -> None:
-        super().__init__()
+        super().__init__(config)
         self.n_skills, self.z_dim = config.n_skills, config.z_dim
-        self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim)
         out_dim = 2 * config.n_skills * config.z_dim
-        self.net = mlp(self.obs_encoder.out_dim, out_dim, config.prior_hidden_dim, config.prior_layers)
+        self.net = mlp(self.n_features, out_dim, config.prior_hidden_dim, config.prior_layers)
 
     def forward(self, obs: TensorObs) -> tuple[th.Tensor, th.Tensor]:
         """:return: mean and log_std, each of shape (B, K, z_dim); log_std clamped to [-5, 2]"""
-        out = self.net(self.obs_encoder(obs)).view(-1, self.n_skills, 2, self.z_dim)
+        out = self.net(self.features(obs)).view(-1, self.n_skills, 2, self.z_dim)
         mean, log_std = out[:, :, 0], out[:, :, 1]
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
@@ -293,12 +326,8 @@ class SkillDecoder(nn.Module):
         self.config = config
         self.closed_loop = config.decoder == "closed_loop"
         self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim) if self.closed_loop else None
-        keep = None
-        if config.decoder_obs_exclude:
-            hidden = set(config.decoder_obs_exclude)
-            keep = th.tensor([i for i in range(int(config.obs_spec["shape"][0])) if i not in hidden], dtype=th.long)
         self.obs_keep: th.Tensor | None
-        self.register_buffer("obs_keep", keep, persistent=False)  # derived from the config: not in the state dict
+        self.register_buffer("obs_keep", kept_indices(config, config.decoder_obs_exclude), persistent=False)  # derived from the config: not in the state dict
         self.n_static = config.z_dim + config.n_skills + config.cond_dim
         self.n_obs = 0
         if self.obs_encoder is not None:

@@ -66,14 +66,26 @@ def test_windows_give_every_step_observation_for_closed_loop():
     assert images["step_obs"].shape == (1, 3, 6, 16, 16) and th.equal(images["step_obs"][:, 0], images["obs"])
 
 
-@pytest.mark.parametrize("exclude", [(), (1,)])
-def test_closed_loop_library_pretrains_and_runs_in_wrapper(tmp_path, exclude):
+@pytest.mark.parametrize("exclude, prior_exclude", [((), ()), ((1,), ()), ((1,), (1,))])
+def test_closed_loop_library_pretrains_and_runs_in_wrapper(tmp_path, exclude, prior_exclude):
     dataset = make_dataset()
-    config = tiny_config(epochs=2, decoder="closed_loop", decoder_obs_exclude=list(exclude))
+    config = tiny_config(epochs=2, decoder="closed_loop", decoder_obs_exclude=list(exclude),
+                         prior_obs_exclude=list(prior_exclude))
     library = pretrain_library(dataset, extract(dataset), config, tmp_path / "run")
     loaded = SkillLibrary.load(tmp_path / "run" / "library")
     assert loaded.closed_loop and library.stats["pretrain"]["best_epoch"] in (1, 2)
-    assert loaded.config.decoder_obs_exclude == exclude
+    assert loaded.config.decoder_obs_exclude == exclude and loaded.config.prior_obs_exclude == prior_exclude
+    if prior_exclude:  # PriorSAC's policy starts as a copy of these priors, exclusion included
+        from sb3_extract import PriorSAC
+
+        model = PriorSAC("SkillPolicy", SkillEnvWrapper(PointGoalEnv(), loaded), learning_starts=0, batch_size=4)
+        model.learn(8)
+        obs = np.zeros((1, *model.observation_space.shape), dtype=np.float32)
+        changed = obs.copy()
+        changed[0, 1] = 5.0
+        with th.no_grad():
+            first = model.policy.actor.arg_net(th.as_tensor(obs))[0]
+            assert th.equal(first, model.policy.actor.arg_net(th.as_tensor(changed))[0])
     env = SkillEnvWrapper(PointGoalEnv(), loaded)
     env.reset(seed=0)
     _, _, _, _, info = env.step({"skill": 1, "arg": np.zeros(loaded.z_dim, dtype=np.float32)})

@@ -292,3 +292,33 @@ def test_decoder_obs_exclude_validation_and_round_trip():
     with pytest.raises(ValueError, match="flat vector"):
         SkillModelConfig(action_dim=2, obs_spec={"type": "image", "shape": [3, 8, 8]}, decoder="closed_loop",
                          decoder_obs_exclude=[0])
+
+
+def test_priors_do_not_see_the_excluded_observation_and_keep_their_weight_names():
+    model = make_model(prior_obs_exclude=[1, 3])
+    assert set(model.state_dict()) == set(make_model().state_dict())  # same names: old libraries still load
+    obs = th.randn(5, 4)
+    changed = obs.clone()
+    changed[:, [1, 3]] += 10.0  # hidden entries
+    with th.no_grad():
+        assert th.equal(model.skill_prior(obs), model.skill_prior(changed))
+        assert all(th.equal(a, b) for a, b in zip(model.arg_prior(obs), model.arg_prior(changed), strict=True))
+        visible = obs.clone()
+        visible[:, 0] += 10.0
+        assert not th.allclose(model.skill_prior(obs), model.skill_prior(visible))
+        assert not th.allclose(model.arg_prior(obs)[0], model.arg_prior(visible)[0])
+    assert model.skill_prior.net[0].in_features == 2
+    # the RL policy's copy of the priors hides the same entries
+    import copy
+
+    actor = copy.deepcopy(model.arg_prior)
+    with th.no_grad():
+        assert th.equal(actor(obs)[0], actor(changed)[0])
+    config = model.config
+    assert SkillModelConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    with pytest.raises(ValueError, match="prior_obs_exclude .*4-d observation"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, prior_obs_exclude=[0, 1, 2, 3])
+    with pytest.raises(ValueError, match="prior_obs_exclude must hold distinct"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, prior_obs_exclude=[2, 2])
+    with pytest.raises(ValueError, match="prior_obs_exclude needs a flat vector"):
+        SkillModelConfig(action_dim=2, obs_spec={"type": "image", "shape": [3, 8, 8]}, prior_obs_exclude=[0])

@@ -29,6 +29,8 @@ variants:
   # the closed-loop priors cannot sequence the skills in the target's context (docs/benchmarks.md item 9): a 10x weaker
   # skill KL lets the policy overrule the skill prior (same 12k library as extract_cl_no_qvel_12k)
   extract_cl_no_qvel_12k_alpha_d_001: {base: extract_cl, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.01}}
+  # the argument prior reads the joint velocities (docs/benchmarks.md item 10): priors without them, decoder too
+  extract_cl_no_qvel_prior_no_qvel_12k: {base: extract_cl, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17], prior_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
   # the paper's appendix ablation: what the clustering embeds (state is the default)
   extract_embed_proprio: {base: extract, embedder: proprio}
   extract_embed_action: {base: extract, embedder: action}
