@@ -327,7 +327,8 @@ class SkillDecoder(nn.Module):
         self.closed_loop = config.decoder == "closed_loop"
         self.obs_encoder = ObsEncoder(config.obs_spec, config.image_features_dim) if self.closed_loop else None
         self.obs_keep: th.Tensor | None
-        self.register_buffer("obs_keep", kept_indices(config, config.decoder_obs_exclude), persistent=False)  # derived from the config: not in the state dict
+        # derived from the config: not in the state dict
+        self.register_buffer("obs_keep", kept_indices(config, config.decoder_obs_exclude), persistent=False)
         self.n_static = config.z_dim + config.n_skills + config.cond_dim
         self.n_obs = 0
         if self.obs_encoder is not None:
