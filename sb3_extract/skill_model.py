@@ -217,6 +217,11 @@ def kept_indices(config: SkillModelConfig, exclude: tuple[int, ...]) -> th.Tenso
     return th.tensor([i for i in range(int(config.obs_spec["shape"][0])) if i not in hidden], dtype=th.long)
 
 
+def select_kept(features: th.Tensor, keep: th.Tensor | None) -> th.Tensor:
+    """``features`` less the excluded entries of its last dim (all of them when ``keep`` is ``None``)."""
+    return features if keep is None else features.index_select(-1, keep)
+
+
 class _PriorInput(nn.Module):
     """Base of the two priors: their observation encoder (``obs_encoder``, as in libraries written before) and the
     ``prior_obs_exclude`` entries of a vector observation left out of its features."""
@@ -230,8 +235,7 @@ class _PriorInput(nn.Module):
         self.n_features = int(self.obs_encoder.out_dim) if self.obs_keep is None else len(self.obs_keep)
 
     def features(self, obs: TensorObs) -> th.Tensor:
-        out = self.obs_encoder(obs)
-        return out if self.obs_keep is None else out.index_select(-1, self.obs_keep)
+        return select_kept(self.obs_encoder(obs), self.obs_keep)
 
 
 class SkillPrior(_PriorInput):
@@ -356,8 +360,7 @@ class SkillDecoder(nn.Module):
     def _encode_obs(self, obs: TensorObs) -> th.Tensor:
         """``f(s)`` of observations with one leading dim, less the ``decoder_obs_exclude`` entries."""
         assert self.obs_encoder is not None
-        features = self.obs_encoder(obs)
-        return features if self.obs_keep is None else features.index_select(-1, self.obs_keep)
+        return select_kept(self.obs_encoder(obs), self.obs_keep)
 
     def forward(
         self,
