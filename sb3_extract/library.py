@@ -140,18 +140,22 @@ class SkillLibrary:
 
     # ------------------------------------------------------------------ skill execution
     @th.no_grad()
-    def decode(self, skill: np.ndarray | int, z: np.ndarray, cond: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def decode(
+        self, skill: np.ndarray | int, z: np.ndarray, cond: np.ndarray | None = None, prev_action: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Decode skills open loop in one batched call (open-loop decoders; closed-loop ones raise ``ValueError``).
 
         :param skill: (B,) or scalar skill ids
         :param z: (B, z_dim) or (z_dim,) arguments
         :param cond: optional (B, cond_dim) conditioning vectors
+        :param prev_action: optional (B, action_dim) actions executed just before the skills; read only by libraries
+            trained with ``start_from_previous_action`` (:attr:`uses_previous_action`; zero when not given)
         :return: actions (B, max_skill_len, action_dim) and predicted progress (B, max_skill_len)
         """
         skill_t = th.as_tensor(np.atleast_1d(skill), dtype=th.long, device=self.device)
         z_t = th.as_tensor(np.atleast_2d(z), dtype=th.float32, device=self.device)
         cond_t = None if cond is None else th.as_tensor(np.atleast_2d(cond), dtype=th.float32, device=self.device)
-        actions, progress = self.model.decode(z_t, skill_t, cond_t)
+        actions, progress = self.model.decode(z_t, skill_t, cond_t, self._prev_action(prev_action))
         steps = self.max_skill_len
         return actions[:, :steps].cpu().numpy(), progress[:, :steps].cpu().numpy()
 
@@ -160,18 +164,31 @@ class SkillLibrary:
         """Whether the decoder sees the state at every step (then skills run with :meth:`begin` / :meth:`advance`)."""
         return self.config.decoder == "closed_loop"
 
-    def begin(self, skill: np.ndarray | int, z: np.ndarray, cond: np.ndarray | None = None) -> DecoderState:
+    @property
+    def uses_previous_action(self) -> bool:
+        """Whether a skill's first action depends on the action executed before it (``start_from_previous_action``)."""
+        return bool(self.config.start_from_previous_action)
+
+    def _prev_action(self, prev_action: np.ndarray | None) -> th.Tensor | None:
+        if prev_action is None or not self.uses_previous_action:
+            return None
+        return th.as_tensor(np.atleast_2d(prev_action), dtype=th.float32, device=self.device)
+
+    def begin(
+        self, skill: np.ndarray | int, z: np.ndarray, cond: np.ndarray | None = None, prev_action: np.ndarray | None = None
+    ) -> DecoderState:
         """Start executing skills one step at a time (any decoder; needed for closed-loop ones).
 
         :param skill: (B,) or scalar skill ids
         :param z: (B, z_dim) or (z_dim,) arguments
         :param cond: optional (B, cond_dim) conditioning vectors
+        :param prev_action: optional (B, action_dim), as in :meth:`decode`
         :return: the decoder state to pass to :meth:`advance`
         """
         skill_t = th.as_tensor(np.atleast_1d(skill), dtype=th.long, device=self.device)
         z_t = th.as_tensor(np.atleast_2d(z), dtype=th.float32, device=self.device)
         cond_t = None if cond is None else th.as_tensor(np.atleast_2d(cond), dtype=th.float32, device=self.device)
-        return self.model.decoder.begin(z_t, skill_t, cond_t)
+        return self.model.decoder.begin(z_t, skill_t, cond_t, self._prev_action(prev_action))
 
     def advance(self, state: DecoderState, obs: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """The next action (B, action_dim) and predicted progress (B,) of skills started with :meth:`begin`.

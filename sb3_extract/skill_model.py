@@ -90,6 +90,12 @@ class SkillArchitecture:
     """Predict the progress l_t = t / T and stop skills on it (False: fixed-length skills, as SPiRL)."""
     autoregressive: bool = True
     """Feed the decoder's previous action back as its next input (see ``decoder_training``)."""
+    start_from_previous_action: bool = False
+    """Autoregressive decoders: the fed-back action of a skill's first step is the action executed just before the skill
+    (the previous skill's last; zero at an episode's start) instead of zero. Without it the decoder's first action must
+    come from ``z`` alone, and on the kitchen data ``z`` spends most of itself on that action: a ridge fit of the
+    encoder's argument on the action before the window explains R^2 = 0.63-0.91 of it per skill (``docs/benchmarks.md``,
+    item 11). Trained on the recorded action before each window (``batch["prev_action"]``)."""
     decoder_training: str = "free_running"
     """How an autoregressive decoder is trained: ``"free_running"`` (its own previous outputs are its inputs, exactly
     as it is executed; the authors' code) or ``"teacher_forcing"`` (the recorded previous actions; prone to exposure
@@ -131,6 +137,9 @@ class SkillArchitecture:
             raise ValueError(f"{name}.decoder_training must be one of {DECODER_TRAINING_MODES}, got {self.decoder_training!r}")
         if self.decoder not in DECODER_KINDS:
             raise ValueError(f"{name}.decoder must be one of {DECODER_KINDS}, got {self.decoder!r}")
+        if self.start_from_previous_action and not self.autoregressive:
+            raise ValueError(f"{name}.start_from_previous_action needs an autoregressive decoder (its first step's "
+                             "fed-back action is what it sets): set autoregressive: true or drop it")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -322,7 +331,9 @@ class SkillDecoder(nn.Module):
 
     Its input at step ``t`` is ``[z, onehot(d), cond, f(s_t), a_{t-1}]``: ``f`` is an observation encoder of the
     library's observation spec (closed loop only; the priors' kind of encoder, its own weights) and ``a_{t-1}`` the
-    decoder's previous action (autoregressive only; zero at ``t = 0``).
+    decoder's previous action (autoregressive only). At ``t = 0`` that is zero, or with ``start_from_previous_action``
+    the action executed just before the skill (``prev_action`` of :meth:`forward`, :meth:`begin` and :meth:`rollout`,
+    which other decoders ignore).
     """
 
     def __init__(self, config: SkillModelConfig) -> None:
@@ -370,6 +381,7 @@ class SkillDecoder(nn.Module):
         cond: th.Tensor | None = None,
         teacher_actions: th.Tensor | None = None,
         step_obs: TensorObs | None = None,
+        prev_action: th.Tensor | None = None,
     ) -> tuple[th.Tensor, th.Tensor]:
         """Decode ``steps`` actions of each skill, differentiably.
 
@@ -378,9 +390,11 @@ class SkillDecoder(nn.Module):
         recorded previous action instead (teacher forcing), in one LSTM call.
 
         :param step_obs: closed loop only: the observation at every step, (B, steps, ...) or a dict of those
+        :param prev_action: (B, A) the action executed before each skill (``start_from_previous_action`` only)
         :return: predicted actions (B, steps, A) and progress (B, steps)
         """
         static = self._static_inputs(z, skill, cond)
+        first_fed_back = self._first_fed_back(prev_action, z)
         features = None
         if self.closed_loop:
             if step_obs is None:
@@ -396,10 +410,11 @@ class SkillDecoder(nn.Module):
             if features is not None:
                 parts.append(features)
             if self.config.autoregressive and teacher_actions is not None:
-                parts.append(th.cat([th.zeros_like(teacher_actions[:, :1]), teacher_actions[:, :-1]], dim=1))
+                first = th.zeros_like(teacher_actions[:, 0]) if first_fed_back is None else first_fed_back
+                parts.append(th.cat([first[:, None], teacher_actions[:, :-1]], dim=1))
             out, _ = self.lstm(th.cat(parts, dim=-1))
             return self.action_head(out), self.progress_head(out).squeeze(-1)
-        state = self._begin(static)
+        state = self._begin(static, first_fed_back)
         # unbind, not indexing per step: the backward of t indexings would zero-fill the whole (B, T, 4H) gates T times
         obs_gates = [None] * steps if features is None else F.linear(features, self._obs_weights()).unbind(1)
         hiddens = [self._advance(state, obs_gates[t]) for t in range(steps)]
@@ -415,21 +430,35 @@ class SkillDecoder(nn.Module):
         weight_ih = self.lstm.all_weights[0][0]
         return weight_ih[:, self.n_static : self.n_static + self.n_obs]
 
-    def _begin(self, static: th.Tensor) -> DecoderState:
+    def _first_fed_back(self, prev_action: th.Tensor | None, z: th.Tensor) -> th.Tensor | None:
+        """The fed-back action of step 0 when it is not zero: the action before the skill (zero where not given)."""
+        if not self.config.start_from_previous_action:
+            return None
+        if prev_action is None:
+            return z.new_zeros(z.shape[0], self.config.action_dim)
+        if prev_action.shape != (z.shape[0], self.config.action_dim):
+            raise ValueError(f"prev_action must be (B, {self.config.action_dim}) = ({z.shape[0]}, "
+                             f"{self.config.action_dim}), got {tuple(prev_action.shape)}")
+        return prev_action.to(z.dtype)
+
+    def _begin(self, static: th.Tensor, first_fed_back: th.Tensor | None = None) -> DecoderState:
         weight_ih, weight_hh, bias_ih, bias_hh = self.lstm.all_weights[0]
-        first_gates = F.linear(static, weight_ih[:, : self.n_static], bias_ih + bias_hh)
-        later_gates: th.Tensor = first_gates
+        gates = F.linear(static, weight_ih[:, : self.n_static], bias_ih + bias_hh)
+        first_gates: th.Tensor = gates
+        later_gates: th.Tensor = gates
         recurrent: th.Tensor = weight_hh
         if self.config.autoregressive:
             w_prev = weight_ih[:, self.n_static + self.n_obs :]
             recurrent = weight_hh + w_prev @ self.action_head.weight
-            later_gates = first_gates + w_prev @ self.action_head.bias
+            later_gates = gates + w_prev @ self.action_head.bias
+            if first_fed_back is not None:
+                first_gates = gates + F.linear(first_fed_back, w_prev)
         hidden = static.new_zeros(static.shape[0], self.config.hidden_dim)
         return DecoderState(first_gates, later_gates, recurrent, hidden, th.zeros_like(hidden))
 
     def _advance(self, state: DecoderState, obs_gates: th.Tensor | None) -> th.Tensor:
         """One cell step in place; returns the new hidden state (B, H)."""
-        # the first step's previous action and hidden state are zero
+        # the first step's hidden state is zero, and so its fed-back action unless first_gates holds one
         gates = state.first_gates if state.step == 0 else state.later_gates + F.linear(state.hidden, state.recurrent)
         if obs_gates is not None:
             gates = gates + obs_gates
@@ -440,9 +469,14 @@ class SkillDecoder(nn.Module):
         return state.hidden
 
     @th.no_grad()
-    def begin(self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None) -> DecoderState:
-        """Start executing skills ``(d, z)`` one step at a time (closed loop: each step sees the current state)."""
-        return self._begin(self._static_inputs(z, skill, cond))
+    def begin(
+        self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, prev_action: th.Tensor | None = None
+    ) -> DecoderState:
+        """Start executing skills ``(d, z)`` one step at a time (closed loop: each step sees the current state).
+
+        :param prev_action: (B, A) the action executed just before (used with ``start_from_previous_action``)
+        """
+        return self._begin(self._static_inputs(z, skill, cond), self._first_fed_back(prev_action, z))
 
     @th.no_grad()
     def advance(self, state: DecoderState, obs: TensorObs | None = None) -> tuple[th.Tensor, th.Tensor]:
@@ -460,15 +494,17 @@ class SkillDecoder(nn.Module):
 
     @th.no_grad()
     def rollout(
-        self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, steps: int | None = None
+        self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, steps: int | None = None,
+        prev_action: th.Tensor | None = None,
     ) -> tuple[th.Tensor, th.Tensor]:
-        """Open-loop decoding of whole skills as they are executed (``steps`` defaults to ``max_len``).
+        """Open-loop decoding of whole skills as they are executed (``steps`` defaults to ``max_len``; ``prev_action``
+        as in :meth:`begin`).
 
         :return: actions (B, steps, A) and progress (B, steps)
         """
         if self.closed_loop:
             raise ValueError("A closed-loop decoder cannot plan a skill ahead: execute it with begin() / advance()")
-        return self(z, skill, steps or self.config.max_len, cond)
+        return self(z, skill, steps or self.config.max_len, cond, prev_action=prev_action)
 
 
 class SkillModel(nn.Module):
@@ -482,9 +518,11 @@ class SkillModel(nn.Module):
         self.skill_prior = SkillPrior(config)
         self.arg_prior = ArgumentPrior(config)
 
-    def decode(self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None) -> tuple[th.Tensor, th.Tensor]:
+    def decode(
+        self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, prev_action: th.Tensor | None = None
+    ) -> tuple[th.Tensor, th.Tensor]:
         """Decode whole skills at once: actions (B, max_len, A) and predicted progress (B, max_len)."""
-        return self.decoder.rollout(z, skill, cond)
+        return self.decoder.rollout(z, skill, cond, prev_action=prev_action)
 
     @th.no_grad()
     def encode(
@@ -508,7 +546,8 @@ class SkillModel(nn.Module):
         actions, mask, skill = batch["actions"], batch["mask"], batch["skill"]
         cond = batch.get("cond")
         z = self.encode(actions, mask, skill, cond)
-        predicted, _ = self.decoder(z, skill, actions.shape[1], cond, step_obs=batch.get("step_obs"))
+        predicted, _ = self.decoder(z, skill, actions.shape[1], cond, step_obs=batch.get("step_obs"),
+                                    prev_action=batch.get("prev_action"))
         weights = mask.float()
         return (((predicted - actions) ** 2).sum(-1) * weights).sum() / weights.sum().clamp(min=1.0)
 
@@ -518,7 +557,8 @@ class SkillModel(nn.Module):
         :param batch: ``actions`` (B, T, A), ``mask`` (B, T) bool, ``progress`` (B, T) targets ``t / T_segment``,
             ``skill`` (B,) long, ``obs`` the first observation of each segment (B, ...) or dict of those,
             optionally ``cond`` (B, cond_dim); closed-loop decoders also need ``step_obs``, the observation of
-            every step (B, T, ...) or a dict of those
+            every step (B, T, ...) or a dict of those; ``start_from_previous_action`` reads ``prev_action`` (B, A),
+            the recorded action before each window (zero at a trajectory's start)
         """
         actions, mask, skill = batch["actions"], batch["mask"].float(), batch["skill"]
         if actions.dim() != 3 or actions.shape[-1] != self.config.action_dim:
@@ -534,7 +574,8 @@ class SkillModel(nn.Module):
         u = mean + log_std.exp() * th.randn_like(mean)  # reparameterised sample
         teacher = actions if self.config.decoder_training == "teacher_forcing" else None
         z = self.config.squash(u)
-        pred_actions, pred_progress = self.decoder(z, skill, actions.shape[1], cond, teacher, batch.get("step_obs"))
+        pred_actions, pred_progress = self.decoder(z, skill, actions.shape[1], cond, teacher, batch.get("step_obs"),
+                                                   batch.get("prev_action"))
 
         recon = (((pred_actions - actions) ** 2).sum(-1) * mask).sum() / n_valid
         if self.config.use_progress:

@@ -4,7 +4,9 @@ The wrapped env's action is a skill id ``d`` and an argument ``z``. One ``step``
 of the skill once (open loop, one batched decoder call, as in the paper) and executes it until the predicted
 progress reaches the library's threshold or the maximum skill length, or the episode ends. A closed-loop library
 (``decoder="closed_loop"``) runs its decoder one step per env step instead, on the observation that step
-returned (the LSTM state is kept between steps), with the same stop rule. It returns the
+returned (the LSTM state is kept between steps), with the same stop rule. A library trained with
+``start_from_previous_action`` starts each skill from the low-level action executed last (zero after ``reset``),
+as it was trained on the recorded action before each window. It returns the
 undiscounted sum of rewards; ``info`` carries
 
 * ``skill_steps``: the number ``tau`` of low-level steps executed,
@@ -98,6 +100,8 @@ class SkillEnvWrapper(gym.Wrapper):
         )
         self._low_action_space = low_space
         self._last_obs: Any = None
+        # the low-level action last executed (zero after reset): where a start_from_previous_action skill starts
+        self._last_low_action = np.zeros(self._low_action_space.shape, dtype=np.float32)
 
     # ------------------------------------------------------------------ action parsing
     def parse_action(self, action: Any) -> tuple[int, np.ndarray]:
@@ -133,6 +137,7 @@ class SkillEnvWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs = obs
+        self._last_low_action[:] = 0.0
         return obs, info
 
     def _cond(self) -> np.ndarray | None:
@@ -147,13 +152,13 @@ class SkillEnvWrapper(gym.Wrapper):
         """
         if self.library.closed_loop:
             raise ValueError("A closed-loop library's skills cannot be decoded ahead: they react to every state")
-        actions, progress = self.library.decode(skill, z[None], self._cond())
+        actions, progress = self.library.decode(skill, z[None], self._cond(), self._last_low_action[None])
         length = self.library.skill_length(progress[0], self.progress_threshold, self.max_skill_len)
         return np.clip(actions[0, :length], self._low_action_space.low, self._low_action_space.high)
 
     def _closed_loop_actions(self, skill: int, z: np.ndarray) -> Iterator[np.ndarray]:
         """One action per env step from the current observation (``self._last_obs``, updated by ``step``)."""
-        state = self.library.begin(skill, z[None], self._cond())
+        state = self.library.begin(skill, z[None], self._cond(), self._last_low_action[None])
         low, high = self._low_action_space.low, self._low_action_space.high
         for _ in range(self.max_skill_len):
             obs = self._last_obs
@@ -174,6 +179,7 @@ class SkillEnvWrapper(gym.Wrapper):
         dtype = self._low_action_space.dtype
         for low_action in low_actions:
             self._last_obs, reward, terminated, truncated, info = self.env.step(low_action.astype(dtype))
+            self._last_low_action[:] = low_action
             total += float(reward)
             discounted += self.gamma**steps * float(reward)
             steps += 1

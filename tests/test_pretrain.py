@@ -41,12 +41,28 @@ def test_windows_pad_mask_progress_by_hand():
         np.testing.assert_allclose(batch["progress"][1], [1 / 3, 2 / 3, 1.0, 0.0], rtol=1e-6)
         np.testing.assert_allclose(batch["obs"][0], dataset[0].observations[2 + offset])
         np.testing.assert_allclose(batch["obs"][1], dataset[1].observations[5])
+        # the recorded action just before each window (start_from_previous_action's first fed-back action)
+        np.testing.assert_allclose(batch["prev_action"][0], dataset[0].actions[1 + offset])
+        np.testing.assert_allclose(batch["prev_action"][1], dataset[1].actions[4])
         assert batch["skill"].tolist() == [1, 0]
     assert len(offsets) > 1  # offsets are redrawn per epoch
     windows.set_epoch(5)
     first = windows.offsets.copy()
     windows.set_epoch(5)
     np.testing.assert_array_equal(first, windows.offsets)  # and depend only on (seed, epoch)
+
+
+def test_windows_previous_action_is_zero_at_a_trajectory_start():
+    dataset = make_dataset(n_traj=2, length=12)
+    spec = obs_spec_for(dataset, "vector")
+    # the second trajectory's first window must not read the first trajectory's last action
+    windows = SkillWindows(dataset, [Segment(1, 0, 3, 0), Segment(0, 0, 2, 1)], n_skills=2, max_len=4, obs_spec=spec)
+    assert float(np.abs(dataset[0].actions[-1]).sum()) > 0.0
+    assert batch_zero(windows[[0, 1]]["prev_action"])
+
+
+def batch_zero(tensor: th.Tensor) -> bool:
+    return bool((tensor == 0).all())
 
 
 def test_windows_give_every_step_observation_for_closed_loop():

@@ -322,3 +322,42 @@ def test_priors_do_not_see_the_excluded_observation_and_keep_their_weight_names(
         SkillModelConfig(action_dim=2, obs_spec=SPEC, prior_obs_exclude=[2, 2])
     with pytest.raises(ValueError, match="prior_obs_exclude needs a flat vector"):
         SkillModelConfig(action_dim=2, obs_spec={"type": "image", "shape": [3, 8, 8]}, prior_obs_exclude=[0])
+
+
+@pytest.mark.parametrize("decoder", ["open_loop", "closed_loop"])
+def test_start_from_previous_action_feeds_it_to_the_first_step(decoder):
+    model = make_model(start_from_previous_action=True, decoder=decoder)
+    z, skill, prev = th.randn(2, 2), th.tensor([0, 2]), th.randn(2, 2)
+    states = th.randn(2, 6, 4) if decoder == "closed_loop" else None
+    started, _ = model.decoder(z, skill, 6, step_obs=states, prev_action=prev)
+    from_zero, _ = model.decoder(z, skill, 6, step_obs=states)
+    assert not th.allclose(started[:, 0], from_zero[:, 0])  # the first action depends on it
+    assert th.allclose(from_zero, model.decoder(z, skill, 6, step_obs=states, prev_action=th.zeros(2, 2))[0])
+    # step-by-step execution and teacher forcing on the decoder's own actions run the same computation
+    state = model.decoder.begin(z, skill, prev_action=prev)
+    stepped = th.stack([model.decoder.advance(state, None if states is None else states[:, t])[0] for t in range(6)], 1)
+    assert th.allclose(stepped, started, atol=1e-5)
+    forced, _ = model.decoder(z, skill, 6, teacher_actions=started.detach(), step_obs=states, prev_action=prev)
+    assert th.allclose(forced, started, atol=1e-5)
+    if decoder == "open_loop":
+        assert th.allclose(model.decode(z, skill, prev_action=prev)[0], started, atol=1e-6)
+    # the loss reads the batch's previous actions
+    batch = make_batch()
+    if states is not None:
+        batch["step_obs"] = th.randn(3, 6, 4)
+    batch["prev_action"] = th.zeros(3, 2)
+    th.manual_seed(1)
+    at_zero = model.loss(batch)["recon"]
+    batch["prev_action"] = th.full((3, 2), 3.0)
+    th.manual_seed(1)
+    assert not th.allclose(model.loss(batch)["recon"], at_zero)
+    with pytest.raises(ValueError, match="prev_action must be"):
+        model.decoder(z, skill, 6, step_obs=states, prev_action=th.zeros(3, 2))
+
+
+def test_without_start_from_previous_action_the_previous_action_is_ignored():
+    model = make_model()
+    z, skill = th.randn(2, 2), th.tensor([0, 2])
+    assert th.equal(model.decode(z, skill)[0], model.decode(z, skill, prev_action=th.randn(2, 2))[0])
+    with pytest.raises(ValueError, match="start_from_previous_action needs an autoregressive decoder"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, autoregressive=False, start_from_previous_action=True)

@@ -45,9 +45,9 @@ def set_progress(library, bias: float):
         head.bias.fill_(bias)
 
 
-def make(env, max_len=6, decoder="open_loop", **kwargs):
+def make(env, max_len=6, decoder="open_loop", start_from_previous_action=False, **kwargs):
     library = make_tiny_library(env.observation_space, env.action_space, n_skills=3, z_dim=2, max_len=max_len,
-                                decoder=decoder)
+                                decoder=decoder, start_from_previous_action=start_from_previous_action)
     return SkillEnvWrapper(env, library, **kwargs), library
 
 
@@ -135,6 +135,34 @@ def test_executed_actions_are_the_free_running_training_pass():
         trained, _ = decoder(th.as_tensor(z)[None], th.tensor([2]), library.config.max_len)
     expected = np.clip(trained[0].detach().numpy(), -1, 1)
     assert np.abs(np.stack(env.actions) - expected).max() < 1e-5
+
+
+@DECODERS
+def test_skills_start_from_the_last_executed_action(decoder):
+    # start_from_previous_action: each skill's first fed-back action is the low-level action executed before it,
+    # zero after reset, as the library was trained on the recorded action before each window
+    env = StateEnv()
+    wrapped, library = make(env, decoder=decoder, start_from_previous_action=True)
+    assert library.uses_previous_action
+    set_progress(library, 0.0)
+    z = [np.array([0.8, -1.1], dtype=np.float32), np.array([-0.5, 0.9], dtype=np.float32)]
+    for episode in range(2):
+        wrapped.reset(seed=0)
+        env.actions.clear()
+        wrapped.step({"skill": 1, "arg": z[0]})
+        wrapped.step({"skill": 2, "arg": z[1]})
+        states = th.as_tensor(np.stack(env.observations[:12]))
+        previous = [th.zeros(1, 2), th.as_tensor(env.actions[5], dtype=th.float32)[None]]
+        for k, (skill, part) in enumerate([(1, slice(0, 6)), (2, slice(6, 12))]):
+            step_obs = states[part][None] if decoder == "closed_loop" else None
+            expected, _ = library.model.decoder(th.as_tensor(z[k])[None], th.tensor([skill]), 6, step_obs=step_obs,
+                                                prev_action=previous[k])
+            executed = np.stack(env.actions[part])
+            assert np.abs(executed - np.clip(expected[0].numpy(), -1, 1)).max() < 1e-5, (episode, k)
+    # the second skill really depends on it: from zero it would act differently
+    from_zero, _ = library.model.decoder(th.as_tensor(z[1])[None], th.tensor([2]), 6,
+                                         step_obs=states[6:12][None] if decoder == "closed_loop" else None)
+    assert np.abs(np.stack(env.actions[6:12]) - np.clip(from_zero[0].numpy(), -1, 1)).max() > 1e-4
 
 
 def test_argument_round_trip_from_encoder_through_the_wrapper():

@@ -265,6 +265,9 @@ class SkillWindows(Dataset):
             "progress": th.from_numpy(progress.astype(np.float32)),
             "skill": th.from_numpy(skill.copy()),
             "obs": self.gather_obs(traj, local_start, flat_start),
+            # the recorded action just before the window (zero at a trajectory's start): step 0's fed-back action
+            # for decoders with start_from_previous_action
+            "prev_action": th.from_numpy(self.actions[np.maximum(flat_start - 1, 0)] * (local_start > 0)[:, None]),
         }
         if self.cond_dim:
             assert self.language is not None
