@@ -90,16 +90,33 @@ def skill_plan(library: Any, actions: np.ndarray, segments: list[Any], z_source:
                observations: np.ndarray | None = None) -> tuple[np.ndarray, list[dict[str, float]]]:
     """The episode's actions as an open-loop library reconstructs them, window by window, and per-window error
     statistics. All windows of the episode go through the encoder (or the argument prior, see :func:`encode_windows`)
-    in one batch and through the decoder in one batch.
+    in one batch and through the decoder in one batch (one window at a time for a library whose skills start from the
+    previous action: each from the last action planned before it, :func:`action_before`).
     """
     windows, z = encode_windows(library, actions, segments, z_source, observations)
-    decoded, progress = library.decode(np.array([skill for _, _, skill in windows]), z)
-    planned, stats = [], []
-    for row, (start, end, _) in enumerate(windows):
-        window = np.clip(decoded[row, : end - start], library.action_low, library.action_high)
+    skills = np.array([skill for _, _, skill in windows])
+    if not library.uses_previous_action:
+        decoded, progress = library.decode(skills, z)
+    planned: list[np.ndarray] = []
+    stats = []
+    for row, (start, end, skill) in enumerate(windows):
+        if library.uses_previous_action:
+            before = action_before(start, actions, planned[-1][-1] if planned else None)
+            decoded_row, progress_row = library.decode(skill, z[row], prev_action=before)
+        else:
+            decoded_row, progress_row = decoded[row : row + 1], progress[row : row + 1]
+        window = np.clip(decoded_row[0, : end - start], library.action_low, library.action_high)
         planned.append(window)
-        stats.append(_window_stats(window, actions[start:end], library.skill_length(progress[row])))
+        stats.append(_window_stats(window, actions[start:end], library.skill_length(progress_row[0])))
     return np.concatenate(planned).astype(np.float32), stats
+
+
+def action_before(start: int, recorded: np.ndarray, last_executed: np.ndarray | None) -> np.ndarray:
+    """The action executed just before step ``start`` of a replay: the replay's own last one once it has executed
+    any, else the recorded one (zero at the episode's start). Where a ``start_from_previous_action`` skill starts."""
+    if last_executed is not None:
+        return np.asarray(last_executed, dtype=np.float32)
+    return recorded[start - 1] if start > 0 else np.zeros(recorded.shape[1], dtype=np.float32)
 
 
 class ClosedLoopPlayer:
@@ -117,6 +134,7 @@ class ClosedLoopPlayer:
                  recorded_obs: np.ndarray | None = None, z_source: str = "encoder") -> None:
         self.library = library
         self.windows, self.z = encode_windows(library, actions, segments, z_source, recorded_obs)
+        self.actions = actions
         self.begin, self.end = begin, len(actions) if end is None else end
         if not 0 <= self.begin < self.end <= len(actions):
             raise ValueError(f"need 0 <= begin < end <= {len(actions)} steps, got begin={begin}, end={end}")
@@ -135,7 +153,8 @@ class ClosedLoopPlayer:
 
     def _run(self) -> Any:
         for start, end, skill, z in self._played_windows():
-            state = self.library.begin(skill, z[None])
+            state = self.library.begin(skill, z[None], prev_action=action_before(start, self.actions,
+                                                                               self.executed[-1] if self.executed else None))
             for t in range(start, self.begin):  # the part of this window before the replay's start
                 self.library.advance(state, self.recorded_obs[t][None])
             first, last = max(start, self.begin), min(end, self.end)
@@ -166,10 +185,12 @@ class PriorPlayer:
     """The library's priors in their mode, from wherever the replay stands: at each decision ``d = argmax p_d(d|s)``
     and ``z = squash(mean p_z(.|s, d))``, run until the skill stops itself (predicted progress or maximum length), for
     ``steps`` env steps in all (``player(obs) -> action``, ``None`` at the end). The deterministic policy PriorSAC
-    starts from, on the data's own states (vector observations)."""
+    starts from, on the data's own states (vector observations). ``prev_action``: the action executed before the
+    replay's start (where its first skill starts, for libraries that read it; zero by default)."""
 
-    def __init__(self, library: Any, steps: int) -> None:
+    def __init__(self, library: Any, steps: int, prev_action: np.ndarray | None = None) -> None:
         self.library, self.steps = library, steps
+        self.prev_action = prev_action
         self.skills: list[int] = []
         self._obs: np.ndarray | None = None
         self._actions = self._run()
@@ -187,23 +208,26 @@ class PriorPlayer:
         return skill, z
 
     def _run(self) -> Any:
-        library, done = self.library, 0
+        library, done, last = self.library, 0, self.prev_action
         low, high = library.action_low, library.action_high
         while done < self.steps:
             skill, z = self._decide()
+            prev = None if last is None else np.asarray(last)[None]
             if library.closed_loop:
-                state = library.begin(skill, z[None])
+                state = library.begin(skill, z[None], prev_action=prev)
                 for _ in range(library.max_skill_len):
                     action, progress = library.advance(state, np.asarray(self._obs)[None])
                     done += 1
-                    yield np.clip(action[0], low, high)
+                    last = np.clip(action[0], low, high)
+                    yield last
                     if done >= self.steps or (library.config.use_progress and progress[0] >= library.progress_threshold):
                         break
             else:
-                actions, progress = library.decode(skill, z)
+                actions, progress = library.decode(skill, z, prev_action=prev)
                 for action in actions[0, : library.skill_length(progress[0])]:
                     done += 1
-                    yield np.clip(action, low, high)
+                    last = np.clip(action, low, high)
+                    yield last
                     if done >= self.steps:
                         break
 
@@ -367,7 +391,8 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
                 attempt = {"episode": index, "subtask": name, "after": after,
                            "raw": run(name, states[begin], actions[begin:end], seed),
                            "skills": run(name, states[begin], stretch, seed),
-                           "priors": run(name, states[begin], PriorPlayer(library, end - begin + library.max_skill_len), seed)}
+                           "priors": run(name, states[begin], PriorPlayer(library, end - begin + library.max_skill_len,
+                                                                           action_before(begin, actions, None)), seed)}
                 attempts.append(attempt)
                 tally[name]["attempts"] += 1
                 for key in ("raw", "skills", "priors"):

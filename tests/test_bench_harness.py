@@ -163,6 +163,60 @@ def test_prior_player_runs_the_priors_mode_until_each_skill_stops_itself(decoder
     np.testing.assert_allclose(np.array(executed[:3]), np.clip(np.array(expected), -1, 1), rtol=1e-5)
 
 
+@pytest.mark.parametrize("decoder", ["open_loop", "closed_loop"])
+def test_replays_start_each_skill_from_the_action_before_it(decoder):
+    # a start_from_previous_action library: a stretch's first window starts from the recorded action before it, each
+    # later one from the replay's own last action; the priors' player from the action it is given, then its own
+    import numpy as np
+    import torch as th
+    from gymnasium import spaces
+
+    from sb3_extract.offline.cluster import Segment
+    from sb3_extract.testing import make_tiny_library
+
+    replay = _load_script("skill_replay.py")
+    library = make_tiny_library(spaces.Box(-1, 1, (4,)), spaces.Box(-1, 1, (9,)), n_skills=2, max_len=10,
+                                decoder=decoder, start_from_previous_action=True)
+    actions = np.random.default_rng(0).uniform(-1, 1, (14, 9)).astype(np.float32)
+    observations = np.random.default_rng(1).normal(size=(15, 4)).astype(np.float32)
+    segments = [Segment(0, 0, 12, 1), Segment(0, 12, 14, 0)]
+
+    def execute(skill, z, prev, first, steps):
+        if decoder == "open_loop":
+            return np.clip(library.decode(skill, z, prev_action=prev[None])[0][0, :steps], -1, 1)
+        state = library.begin(skill, z[None], prev_action=prev[None])
+        return np.array([np.clip(library.advance(state, observations[first + t][None])[0][0], -1, 1)
+                         for t in range(steps)])
+
+    if decoder == "open_loop":
+        played, _ = replay.skill_plan(library, actions, segments)
+        z = replay.encode_windows(library, actions, segments)[1]
+    else:
+        player = replay.ClosedLoopPlayer(library, actions, segments, begin=10, end=14, recorded_obs=observations)
+        played = [None] * 10
+        while (action := player(observations[len(played)])) is not None:
+            played.append(action)
+        z = player.z
+    if decoder == "open_loop":  # the first window starts from zero (the episode's start)
+        np.testing.assert_allclose(played[:10], execute(1, z[0], np.zeros(9, np.float32), 0, 10), rtol=1e-5)
+    # the window at step 10: from the plan's own step 9 (open loop) or, the stretch's start, the recorded step 9
+    before = played[9] if decoder == "open_loop" else actions[9]
+    np.testing.assert_allclose(np.array(played[10:12]), execute(1, z[1], before, 10, 2), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.array(played[12:14]), execute(0, z[2], np.asarray(played[11]), 12, 2), rtol=1e-5,
+                               atol=1e-6)
+    prior_player = replay.PriorPlayer(library, steps=12, prev_action=actions[3])
+    prior_played = []
+    while (action := prior_player(observations[len(prior_played)])) is not None:
+        prior_played.append(action)
+    skill = prior_player.skills[0]
+    first = replay.PriorPlayer(library, steps=1, prev_action=np.zeros(9, np.float32))
+    assert not np.allclose(first(observations[0]), prior_played[0])  # the given action changes the first step
+    model = library.model
+    with th.no_grad():
+        z0 = model.config.squash(model.arg_prior(th.as_tensor(observations[:1]))[0][0, skill]).numpy()
+    np.testing.assert_allclose(prior_played[:2], execute(skill, z0, actions[3], 0, 2), rtol=1e-5, atol=1e-6)
+
+
 def test_skill_plan_covers_every_step_in_windows():
     # a 23-step segment and a 4-step one, max length 10: windows 10 + 10 + 3 and 4, in order, as many steps as the data
     import numpy as np

@@ -7,7 +7,8 @@ current step of the stretch instead of the skill prior (the argument prior's mea
 STOP=data (closed loop, with SKILLS=data) also ends each skill where the data's segment ends, not on its progress;
 ZOBS=recorded (with SKILLS=data) gives the argument prior the recorded observation of the step instead of the live one,
 ZOBS=recorded_qvel the live one with the robot's joint velocities (obs[9:18]) from the recorded one, ZOBS=live_qvel
-the recorded one with the live joint velocities."""
+the recorded one with the live joint velocities. A library with start_from_previous_action starts the stretch's first
+skill from the recorded action before it and every later one from the last action executed."""
 import os
 import sys
 from collections import defaultdict
@@ -33,9 +34,9 @@ QVEL = slice(9, 18)
 class DataSkillPlayer(replay.PriorPlayer):
     """The priors' player with each decision's skill from the data's per-step labels of the stretch."""
 
-    def __init__(self, library, steps, labels, recorded_obs):
+    def __init__(self, library, steps, labels, recorded_obs, prev_action=None):
         self.labels, self.recorded_obs, self.step = labels, recorded_obs, 0
-        super().__init__(library, steps)
+        super().__init__(library, steps, prev_action)
 
     def __call__(self, obs):
         action = super().__call__(obs)
@@ -62,15 +63,16 @@ class DataSkillPlayer(replay.PriorPlayer):
         if not data_stops:
             yield from super()._run()
             return
-        low, high = self.library.action_low, self.library.action_high
+        low, high, last = self.library.action_low, self.library.action_high, self.prev_action
         starts = [0] + [t for t in range(1, len(self.labels)) if self.labels[t] != self.labels[t - 1]] + [len(self.labels)]
         for a, b in zip(starts, starts[1:], strict=False):
             for offset in range(a, b, self.library.max_skill_len):  # the data's windows of this segment
                 skill, z = self._decide()
-                state = self.library.begin(skill, z[None])
+                state = self.library.begin(skill, z[None], prev_action=None if last is None else last[None])
                 for _ in range(offset, min(offset + self.library.max_skill_len, b)):
                     action, _ = self.library.advance(state, np.asarray(self._obs)[None])
-                    yield np.clip(action[0], low, high)
+                    last = np.clip(action[0], low, high)
+                    yield last
 
 
 episodes = int(sys.argv[5]) if len(sys.argv) > 5 else 12
@@ -104,9 +106,11 @@ for index, ep in enumerate(dataset.iterate_episodes()):
                 labels[a:b] = k
             labels[end - begin:] = labels[end - begin - 1]
             recorded = np.asarray(ep.observations, dtype=np.float32)[begin:end]
-            player = DataSkillPlayer(library, end - begin + library.max_skill_len, labels, recorded)
+            player = DataSkillPlayer(library, end - begin + library.max_skill_len, labels, recorded,
+                                     replay.action_before(begin, np.asarray(ep.actions, dtype=np.float32), None))
         else:
-            player = replay.PriorPlayer(library, end - begin + library.max_skill_len)
+            player = replay.PriorPlayer(library, end - begin + library.max_skill_len,
+                                        replay.action_before(begin, np.asarray(ep.actions, dtype=np.float32), None))
         steps, starts = 0, []
         while (action := player(obs)) is not None:
             if len(player.skills) > len(starts):

@@ -65,7 +65,9 @@ for path in args.libraries:
             r["a_prev"].append(actions[st - 1])
             r["a_first"].append(actions[st])
             r["s"].append(obs[st])
-    print(f"{path.rstrip('/').split('/')[-1]} ({library.model.config.decoder}, H={max_len})")
+    name = "/".join(path.rstrip("/").split("/")[-2:])  # the cache folder and its library/ (or final_library/)
+    print(f"{name} ({library.model.config.decoder}, H={max_len}, start_from_previous_action="
+          f"{library.uses_previous_action})")
     print(f"{'skill':>5} {'n':>5} {'a_prev':>7} {'a_first':>7} {'s':>7} {'s-qvel':>7} {'qvel':>7} {'s+a_prev':>8}"
           f" {'|a_prev-a_first|':>16}")
     for skill in sorted(rows):
