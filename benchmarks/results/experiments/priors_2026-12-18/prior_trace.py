@@ -7,7 +7,9 @@ current step of the stretch instead of the skill prior (the argument prior's mea
 STOP=data (closed loop, with SKILLS=data) also ends each skill where the data's segment ends, not on its progress;
 ZOBS=recorded (with SKILLS=data) gives the argument prior the recorded observation of the step instead of the live one,
 ZOBS=recorded_qvel the live one with the robot's joint velocities (obs[9:18]) from the recorded one, ZOBS=live_qvel
-the recorded one with the live joint velocities. A library with start_from_previous_action starts the stretch's first
+the recorded one with the live joint velocities, ZOBS=recorded_noise:S the recorded one with Gaussian noise of standard
+deviation S added to its joint velocities. The mean |live - recorded| joint velocity at the decisions is printed last.
+A library with start_from_previous_action starts the stretch's first
 skill from the recorded action before it and every later one from the last action executed."""
 import os
 import sys
@@ -29,6 +31,8 @@ data_skills = os.environ.get("SKILLS") == "data"
 data_stops = os.environ.get("STOP") == "data"
 z_obs = os.environ.get("ZOBS", "live")
 QVEL = slice(9, 18)
+QVEL_GAPS: list = []
+NOISE_RNG = np.random.default_rng(0)
 
 
 class DataSkillPlayer(replay.PriorPlayer):
@@ -51,7 +55,11 @@ class DataSkillPlayer(replay.PriorPlayer):
 
         with th.no_grad():
             recorded = self.recorded_obs[min(self.step, len(self.recorded_obs) - 1)]
-            obs = np.array(recorded if z_obs in ("recorded", "live_qvel") else self._obs, dtype=np.float32)
+            QVEL_GAPS.append(np.abs(np.asarray(self._obs)[QVEL] - recorded[QVEL]).mean())
+            obs = np.array(recorded if z_obs in ("recorded", "live_qvel") or z_obs.startswith("recorded_noise")
+                           else self._obs, dtype=np.float32)
+            if z_obs.startswith("recorded_noise:"):
+                obs[QVEL] += NOISE_RNG.normal(0.0, float(z_obs.split(":")[1]), QVEL.stop - QVEL.start)
             if z_obs == "recorded_qvel":
                 obs[QVEL] = recorded[QVEL]
             elif z_obs == "live_qvel":
@@ -123,3 +131,5 @@ for index, ep in enumerate(dataset.iterate_episodes()):
               f"data {[(k, b - a) for a, b, k in data_segs]} priors {runs}")
 print(f"{target}: priors' mode from the recorded starts, threshold {library.progress_threshold}: "
       f"{np.mean(tally):.2f} of {len(tally)}")
+if QVEL_GAPS:
+    print(f"mean |live - recorded| joint velocity at the {len(QVEL_GAPS)} decisions: {np.mean(QVEL_GAPS):.3f}")
