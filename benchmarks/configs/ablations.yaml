@@ -34,8 +34,9 @@ variants:
   # z spends itself on the skill's first action (docs/benchmarks.md item 11): start each skill from the action executed
   # before it (start_from_previous_action), otherwise as extract_cl_no_qvel_12k
   extract_cl_no_qvel_prev_action_12k: {base: extract_cl, pretrain: {max_steps: 12000, start_from_previous_action: true, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
-  # and with the priors blind to the joint velocities too (so they cannot propose "keep moving as now")
-  extract_cl_no_qvel_prev_action_prior_no_qvel_12k: {base: extract_cl, pretrain: {max_steps: 12000, start_from_previous_action: true, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17], prior_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  # arguments a prior blind to the joint velocities can propose (prior_kl_weight toward it, so it cannot propose "keep
+  # moving as now"), the motion's continuity carried by the previous action instead of z
+  extract_cl_prev_action_blind_prior_kl_12k: {base: extract_cl, pretrain: {max_steps: 12000, start_from_previous_action: true, prior_kl_weight: 0.01, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17], prior_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
   # the same for the paper's open-loop decoder (12k: half the benchmark library's pretraining)
   extract_prev_action_12k: {base: extract, pretrain: {max_steps: 12000, start_from_previous_action: true}}
   # the paper's appendix ablation: what the clustering embeds (state is the default)
