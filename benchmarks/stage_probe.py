@@ -32,7 +32,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -41,10 +41,18 @@ if str(REPO) not in sys.path:  # `python benchmarks/stage_probe.py` from a check
     sys.path.insert(0, str(REPO))
 
 
-def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> list[tuple[np.ndarray, int]]:
-    """``(simulator state, env steps used)`` where the scripted expert, on the target order from the env's fixed
-    start, has done the first ``stage`` subtasks and begins the next (episodes that do not get there within
-    ``max_steps`` are skipped)."""
+class Start(NamedTuple):
+    """A probe's start: the simulator state, the env steps used to get there and the low-level action executed last
+    (a ``start_from_previous_action`` library's first skill starts from it)."""
+
+    state: np.ndarray
+    used: int
+    last_action: np.ndarray
+
+
+def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> list[Start]:
+    """Where the scripted expert, on the target order from the env's fixed start, has done the first ``stage``
+    subtasks and begins the next (episodes that do not get there within ``max_steps`` are skipped)."""
     from sb3_extract.envs.experts import KitchenExpert
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
 
@@ -54,20 +62,21 @@ def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> l
         for episode in range(starts):
             env.reset(seed=seed + episode)
             expert = KitchenExpert(env, TARGET_TASKS, rng=np.random.default_rng(seed + episode))
+            action = np.zeros(env.action_space.shape, dtype=np.float32)
             for used in range(max_steps):
                 if expert.current_task == TARGET_TASKS[stage] and env.tasks_completed == stage:
-                    states.append((env.get_sim_state(), used))
+                    states.append(Start(env.get_sim_state(), used, action))
                     break
-                env.step(expert.act())
+                action = np.asarray(expert.act(), dtype=np.float32)
+                env.step(action)
     finally:
         env.close()
     return states
 
 
-def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int,
-                 max_steps: int = 280) -> list[tuple[np.ndarray, int]]:
-    """``(simulator state, env steps used)`` at the first decision boundary where ``model``'s deterministic policy has
-    ``stage`` target subtasks, within ``max_steps``."""
+def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int, max_steps: int = 280) -> list[Start]:
+    """The first decision boundary where ``model``'s deterministic policy has ``stage`` target subtasks, within
+    ``max_steps`` (``env``: the ``SkillEnvWrapper``)."""
     states = []
     base = env.unwrapped
     for episode in range(starts):
@@ -77,7 +86,7 @@ def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int,
         used = 0
         while not (terminated or truncated):
             if base.tasks_completed == stage:
-                states.append((base.get_sim_state(), used))
+                states.append(Start(base.get_sim_state(), used, env.last_low_action))
                 break
             action, _ = model.predict(obs, deterministic=True)
             obs, _, terminated, truncated, info = env.step(action)
@@ -86,15 +95,18 @@ def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int,
 
 
 def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int,
-              budget: int | None = None) -> tuple[bool, int, float]:
-    """From ``state``, up to ``decisions`` skills chosen by ``act(obs, k) -> flat action`` within ``budget`` env steps
-    (``None``: no limit): was the next target subtask rewarded, how many env steps did it take, and how close did its
-    object come to its goal (``subtask_distance`` at the decision boundaries, the start included)."""
+              budget: int | None = None, last_action: np.ndarray | None = None) -> tuple[bool, int, float]:
+    """From ``state`` (the wrapper's last action set to ``last_action``, zero if not given), up to ``decisions`` skills
+    chosen by ``act(obs, k) -> flat action`` within ``budget`` env steps (``None``: no limit): was the next target
+    subtask rewarded, how many env steps did it take, and how close did its object come to its goal
+    (``subtask_distance`` at the decision boundaries, the start included)."""
     from sb3_extract.envs.kitchen import subtask_distance
 
     base = env.unwrapped
     base.max_episode_steps = budget  # the env truncates there, and the skill running then stops
     obs, _ = env.reset(seed=seed, options={"sim_state": state})
+    if last_action is not None:
+        env.last_low_action = last_action
     stage, steps = base.tasks_completed, 0
     task = base.tasks[stage]
     closest = subtask_distance(base.data.qpos, task)
@@ -142,7 +154,7 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
             raise ValueError(f"no start state reached stage {stage} in {starts} episodes: nothing to probe from")
 
         start_distance = []
-        for state, _ in states:
+        for state, _, _ in states:
             env.reset(options={"sim_state": state})
             start_distance.append(subtask_distance(env.unwrapped.data.qpos, TARGET_TASKS[stage]))
         print(f"{len(states)} start states; {TARGET_TASKS[stage]} at distance {np.median(start_distance):.3f} from its "
@@ -170,9 +182,10 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
         results: dict[str, Any] = {}
         for name, act in probes.items():
             per_start, closest = [], []
-            for s, (state, used) in enumerate(states):
+            for s, (state, used, last_action) in enumerate(states):
                 budget = None if episode_steps is None else episode_steps - used
-                tries = [run_probe(env, state, seed + 1000 * s + t, act, decisions, budget) for t in range(trials)]
+                tries = [run_probe(env, state, seed + 1000 * s + t, act, decisions, budget, last_action)
+                         for t in range(trials)]
                 per_start.append(float(np.mean([hit for hit, _, _ in tries])))
                 closest.extend(distance for _, _, distance in tries)
             results[name] = {"rate": float(np.mean(per_start)), "starts_with_a_hit": int(sum(r > 0 for r in per_start)),
@@ -183,7 +196,7 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
     finally:
         env.close()
     return {"library": library_path, "model": model_path, "stage": stage, "next_subtask": TARGET_TASKS[stage],
-            "starts": len(states), "steps_used": [used for _, used in states], "episode_steps": episode_steps,
+            "starts": len(states), "steps_used": [start.used for start in states], "episode_steps": episode_steps,
             "start_distance": float(np.median(start_distance)),
             "trials": trials, "decisions": decisions, "probes": results}
 

@@ -133,6 +133,20 @@ class SkillEnvWrapper(gym.Wrapper):
             raise ValueError(f"Skill id {skill} out of range: this library has skills 0..{n_skills - 1}")
         return skill, np.clip(z, -self.library.z_max, self.library.z_max)
 
+    @property
+    def last_low_action(self) -> np.ndarray:
+        """The low-level action executed last (zero after ``reset``), where a ``start_from_previous_action`` skill
+        starts. After restoring a simulator state mid-episode, set it to the action that led there."""
+        return self._last_low_action.copy()
+
+    @last_low_action.setter
+    def last_low_action(self, action: np.ndarray) -> None:
+        value = np.asarray(action, dtype=np.float32)
+        if value.shape != self._last_low_action.shape or not np.isfinite(value).all():
+            raise ValueError(f"last_low_action must be a finite array of shape {self._last_low_action.shape}, "
+                             f"got {value.shape}")
+        self._last_low_action[:] = value
+
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)

@@ -50,6 +50,8 @@ from harness.sweep import prepare_dataset  # noqa: E402
 
 
 def test_stage_probe_starts_where_the_expert_begins_the_next_subtask():
+    import numpy as np
+
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv, subtask_done
 
     probe = _load_script("stage_probe.py")
@@ -57,7 +59,8 @@ def test_stage_probe_starts_where_the_expert_begins_the_next_subtask():
     assert len(states) == 2
     env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
     try:
-        for state, used in states:
+        for state, used, last_action in states:
+            assert last_action.shape == (9,) and np.abs(last_action).sum() > 0  # the expert's action before the start
             assert 0 < used < 280  # env steps the expert took to get there
             env.reset(seed=0, options={"sim_state": state})
             assert env.tasks_completed == 1  # the microwave, in order

@@ -159,6 +159,12 @@ def test_skills_start_from_the_last_executed_action(decoder):
                                                 prev_action=previous[k])
             executed = np.stack(env.actions[part])
             assert np.abs(executed - np.clip(expected[0].numpy(), -1, 1)).max() < 1e-5, (episode, k)
+    # set after restoring a state mid-episode: the next skill starts from it
+    assert np.array_equal(wrapped.last_low_action, env.actions[-1])
+    wrapped.last_low_action = env.actions[5]
+    np.testing.assert_array_equal(wrapped.last_low_action, env.actions[5])
+    with pytest.raises(ValueError, match="last_low_action must be"):
+        wrapped.last_low_action = np.zeros(3)
     # the second skill really depends on it: from zero it would act differently
     from_zero, _ = library.model.decoder(th.as_tensor(z[1])[None], th.tensor([2]), 6,
                                          step_obs=states[6:12][None] if decoder == "closed_loop" else None)
