@@ -94,7 +94,7 @@ class SkillArchitecture:
     """Autoregressive decoders: the fed-back action of a skill's first step is the action executed just before the skill
     (the previous skill's last; zero at an episode's start) instead of zero. Without it the decoder's first action must
     come from ``z`` alone, and on the kitchen data ``z`` spends most of itself on that action: a ridge fit of the
-    encoder's argument on the action before the window explains R^2 = 0.63-0.91 of it per skill (``docs/benchmarks.md``,
+    encoder's argument on the action before the window explains R^2 = 0.6-0.9 of it per skill (``docs/benchmarks.md``,
     item 11). Trained on the recorded action before each window (``batch["prev_action"]``)."""
     decoder_training: str = "free_running"
     """How an autoregressive decoder is trained: ``"free_running"`` (its own previous outputs are its inputs, exactly

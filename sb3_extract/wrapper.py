@@ -193,12 +193,13 @@ class SkillEnvWrapper(gym.Wrapper):
         dtype = self._low_action_space.dtype
         for low_action in low_actions:
             self._last_obs, reward, terminated, truncated, info = self.env.step(low_action.astype(dtype))
-            self._last_low_action[:] = low_action
             total += float(reward)
             discounted += self.gamma**steps * float(reward)
             steps += 1
             if terminated or truncated:
                 break
+        if steps:
+            self._last_low_action[:] = low_action  # where the next skill starts (start_from_previous_action)
         obs = self._last_obs
         info = dict(info)
         info.update(skill_steps=steps, discounted_return=discounted, skill=skill)
