@@ -153,8 +153,8 @@ class ClosedLoopPlayer:
 
     def _run(self) -> Any:
         for start, end, skill, z in self._played_windows():
-            state = self.library.begin(skill, z[None], prev_action=action_before(start, self.actions,
-                                                                               self.executed[-1] if self.executed else None))
+            before = action_before(start, self.actions, self.executed[-1] if self.executed else None)
+            state = self.library.begin(skill, z[None], prev_action=before)
             for t in range(start, self.begin):  # the part of this window before the replay's start
                 self.library.advance(state, self.recorded_obs[t][None])
             first, last = max(start, self.begin), min(end, self.end)
