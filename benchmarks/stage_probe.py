@@ -15,7 +15,11 @@ short skill sequences to count how often the next subtask is rewarded:
 - ``skill d``: skill ``d`` forced once with ``z ~ p_z(.|s, d)``, then the priors for the remaining decisions;
 - ``skill d held`` (with ``--hold``): skill ``d`` forced for every decision, a new ``z ~ p_z(.|s, d)`` each time (a
   subtask the data does as several windows of one skill needs that skill again and again);
-- ``policy``: the model's own stochastic policy (with ``--model``), ``--decisions`` skills in a row.
+- ``policy``: the model's own stochastic policy (with ``--model``), ``--decisions`` skills in a row;
+- ``expert``: the scripted expert's plan for the next subtask, run from the start state within the same env-step
+  budget (no skills): is the state itself one the subtask can be done from? A policy's start that the expert finishes
+  from but the skills do not puts the limit on the skills; one the expert cannot finish from either, on how the
+  policy got there.
 
 Each probe runs ``--trials`` times from every start. A skill whose rate is near 0 from every start cannot be found by
 exploration near the prior; a clearly positive rate that RL still never exploits points at the critic or the
@@ -121,6 +125,26 @@ def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int,
     return False, steps, closest
 
 
+def expert_probe(env: Any, state: np.ndarray, task: str, seed: int, budget: int | None) -> tuple[bool, int, float]:
+    """From ``state``, the scripted expert's plan for ``task`` alone (plan randomisation drawn with ``seed``), for at
+    most ``budget`` env steps (``None``: until its plan ends): was ``task`` done, in how many env steps, and how close
+    did its object come to its goal (``subtask_distance`` at every step)."""
+    from sb3_extract.envs.experts import KitchenExpert
+    from sb3_extract.envs.kitchen import subtask_distance, subtask_done
+
+    env.reset(seed=seed, options={"sim_state": state})
+    expert = KitchenExpert(env, [task], rng=np.random.default_rng(seed), retries=0)
+    closest = subtask_distance(env.data.qpos, task)
+    steps = 0
+    while not expert.finished and (budget is None or steps < budget):
+        env.step(expert.act())
+        steps += 1
+        closest = min(closest, subtask_distance(env.data.qpos, task))
+        if subtask_done(env.data.qpos, task):
+            return True, steps, closest
+    return False, steps, closest
+
+
 def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10, decisions: int = 3,
           model_path: str | None = None, seed: int = 30_000, episode_steps: int | None = 280,
           hold: bool = False) -> dict[str, Any]:
@@ -170,6 +194,16 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
                 z = dist.squash(dist.mean[th.arange(1), skill]) if mean_arg else dist.rsample_arg(skill)
             return priors.to_flat(skill, z).numpy()[0]
 
+        results: dict[str, Any] = {}
+        per_start, closest = [], []
+        for s, (state, used, _) in enumerate(states):
+            budget = None if episode_steps is None else episode_steps - used
+            tries = [expert_probe(env.unwrapped, state, TARGET_TASKS[stage], seed + 1000 * s + t, budget)
+                     for t in range(trials)]
+            per_start.append(float(np.mean([hit for hit, _, _ in tries])))
+            closest.extend(distance for _, _, distance in tries)
+        _record(results, "expert", per_start, closest, trials, TARGET_TASKS[stage])
+
         probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs),
                                   "priors, mean z": lambda obs, k: prior_action(obs, mean_arg=True)}
         for skill in range(library.n_skills):
@@ -179,7 +213,6 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
                 probes[f"skill {skill} held"] = lambda obs, k, d=skill: prior_action(obs, d)
         if model is not None:
             probes["policy"] = lambda obs, k: model.predict(obs, deterministic=False)[0]
-        results: dict[str, Any] = {}
         for name, act in probes.items():
             per_start, closest = [], []
             for s, (state, used, last_action) in enumerate(states):
@@ -188,17 +221,23 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
                          for t in range(trials)]
                 per_start.append(float(np.mean([hit for hit, _, _ in tries])))
                 closest.extend(distance for _, _, distance in tries)
-            results[name] = {"rate": float(np.mean(per_start)), "starts_with_a_hit": int(sum(r > 0 for r in per_start)),
-                             "per_start": per_start, "median_closest_distance": float(np.median(closest))}
-            print(f"{name}: next subtask ({TARGET_TASKS[stage]}) rewarded in {results[name]['rate']:.3f} of "
-                  f"{trials} x {len(states)} tries; from {results[name]['starts_with_a_hit']} of {len(states)} starts; "
-                  f"closest to its goal {results[name]['median_closest_distance']:.3f} (median)", flush=True)
+            _record(results, name, per_start, closest, trials, TARGET_TASKS[stage])
     finally:
         env.close()
     return {"library": library_path, "model": model_path, "stage": stage, "next_subtask": TARGET_TASKS[stage],
             "starts": len(states), "steps_used": [start.used for start in states], "episode_steps": episode_steps,
             "start_distance": float(np.median(start_distance)),
             "trials": trials, "decisions": decisions, "probes": results}
+
+
+def _record(results: dict[str, Any], name: str, per_start: list[float], closest: list[float], trials: int,
+            task: str) -> None:
+    """Store one probe's rates under ``results[name]`` and print them."""
+    results[name] = {"rate": float(np.mean(per_start)), "starts_with_a_hit": int(sum(r > 0 for r in per_start)),
+                     "per_start": per_start, "median_closest_distance": float(np.median(closest))}
+    print(f"{name}: next subtask ({task}) rewarded in {results[name]['rate']:.3f} of {trials} x {len(per_start)} "
+          f"tries; from {results[name]['starts_with_a_hit']} of {len(per_start)} starts; closest to its goal "
+          f"{results[name]['median_closest_distance']:.3f} (median)", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -71,6 +71,23 @@ def test_stage_probe_starts_where_the_expert_begins_the_next_subtask():
         probe.probe("unused", stage=4)
 
 
+def test_stage_probe_expert_finishes_the_next_subtask_from_a_start_within_its_budget():
+    from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv, subtask_distance
+
+    probe = _load_script("stage_probe.py")
+    (state, _, _), = probe.expert_starts(stage=1, starts=1, seed=5)
+    env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
+    try:
+        env.reset(seed=0, options={"sim_state": state})
+        start_distance = subtask_distance(env.data.qpos, "kettle")
+        hit, steps, closest = probe.expert_probe(env, state, "kettle", seed=0, budget=None)
+        assert hit and 0 < steps < 250 and closest < start_distance
+        hit, steps, closest = probe.expert_probe(env, state, "kettle", seed=0, budget=5)
+        assert not hit and steps == 5  # the budget cuts the plan short
+    finally:
+        env.close()
+
+
 def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
     import numpy as np
     from gymnasium import spaces
@@ -518,7 +535,7 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
 
     # stage_probe.py from the model's own states: at stage 0 that is the start; its policy is one of the probes
     probe = _load_script("stage_probe.py").probe(library, stage=0, starts=1, trials=2, decisions=1, model_path=model)
-    assert probe["starts"] == 1 and set(probe["probes"]) == {"priors", "priors, mean z", "skill 0", "skill 1", "policy"}
+    assert probe["starts"] == 1 and set(probe["probes"]) == {"expert", "priors", "priors, mean z", "skill 0", "skill 1", "policy"}
     assert all(len(p["per_start"]) == 1 and 0.0 <= p["rate"] <= 1.0 for p in probe["probes"].values())
     assert probe["steps_used"] == [0]  # stage 0 is where the episode begins
 
