@@ -535,7 +535,8 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
 
     # stage_probe.py from the model's own states: at stage 0 that is the start; its policy is one of the probes
     probe = _load_script("stage_probe.py").probe(library, stage=0, starts=1, trials=2, decisions=1, model_path=model)
-    assert probe["starts"] == 1 and set(probe["probes"]) == {"expert", "priors", "priors, mean z", "skill 0", "skill 1", "policy"}
+    assert probe["starts"] == 1
+    assert set(probe["probes"]) == {"expert", "priors", "priors, mean z", "skill 0", "skill 1", "policy"}
     assert all(len(p["per_start"]) == 1 and 0.0 <= p["rate"] <= 1.0 for p in probe["probes"].values())
     assert probe["steps_used"] == [0]  # stage 0 is where the episode begins
 
