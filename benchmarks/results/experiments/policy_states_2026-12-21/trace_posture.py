@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Which decisions of a trained policy move the arm off the expert's posture? One deterministic episode per seed:
-per decision, the skill, the env steps it ran, the subtasks done after it and joints 3, 5, 6, 7
-before and after it (the expert's stage-2 posture: 1.96, -2.01, 1.18, 2.25 rad).
+per decision, the skill and the skill prior's probability of it, the argument and its distance (max over dims)
+from the argument prior's mean for that skill, the env steps it ran, the subtasks done after it and joints 3, 5, 6,
+7 before and after it (the expert's stage-2 posture: 1.96, -2.01, 1.18, 2.25 rad).
 
     python trace_posture.py --library LIB --model RUN/model_90000.zip [--episodes 2]
 """
@@ -28,6 +29,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=2)
     args = parser.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch as th
+
     from sb3_extract.algos import PriorSAC
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
     from sb3_extract.library import SkillLibrary
@@ -44,12 +47,20 @@ def main() -> None:
         while not done:
             before = base.data.qpos[JOINTS].copy()
             action, _ = model.predict(obs, deterministic=True)
+            obs_tensor, _ = model.policy.obs_to_tensor(obs[None])
+            with th.no_grad():
+                prior = model.policy.prior(obs_tensor)
+                d = int(action[0])
+                prior_z = prior.squash(prior.mean[0, d]).numpy()
+                p_d = float(prior.probs[0, d])
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
             used += int(info["skill_steps"])
             skill = int(info["skill"])
             after = base.data.qpos[JOINTS]
-            print(f"  step {used:3d} skill {skill} ran {int(info['skill_steps']):2d} "
+            z, off = np.round(action[1:], 2), np.abs(action[1:] - prior_z).max()
+            print(f"  step {used:3d} skill {skill} (prior {p_d:.2f}) z {z} |z - prior mean| {off:.2f} "
+                  f"ran {int(info['skill_steps']):2d} "
                   f"done {base.tasks_completed}  joints 3,5,6,7 {np.round(before, 2)} -> {np.round(after, 2)}")
     env.close()
 
