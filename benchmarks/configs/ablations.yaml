@@ -39,6 +39,9 @@ variants:
   extract_cl_prev_action_blind_prior_kl_12k: {base: extract_cl, pretrain: {max_steps: 12000, start_from_previous_action: true, prior_kl_weight: 0.01, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17], prior_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
   # the same for the paper's open-loop decoder (12k: half the benchmark library's pretraining)
   extract_prev_action_12k: {base: extract, pretrain: {max_steps: 12000, start_from_previous_action: true}}
+  # a 3x stronger skill KL (alpha_d 0.3, averaged): keeps RL's kettle on the prior's skills, whose finish leaves the
+  # arm in the data's posture (docs/benchmarks.md item 12: the policy finishes the kettle with a skill of prior 0.02)
+  extract_alpha_d_03: {base: extract, algo: {alpha_d: 0.3}}
   # the paper's appendix ablation: what the clustering embeds (state is the default)
   extract_embed_proprio: {base: extract, embedder: proprio}
   extract_embed_action: {base: extract, embedder: action}
