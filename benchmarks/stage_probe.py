@@ -194,14 +194,12 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
                 z = dist.squash(dist.mean[th.arange(1), skill]) if mean_arg else dist.rsample_arg(skill)
             return priors.to_flat(skill, z).numpy()[0]
 
+        def budget(start: Start) -> int | None:
+            return None if episode_steps is None else episode_steps - start.used
+
         results: dict[str, Any] = {}
-        per_start, closest = [], []
-        for s, (state, used, _) in enumerate(states):
-            budget = None if episode_steps is None else episode_steps - used
-            tries = [expert_probe(env.unwrapped, state, TARGET_TASKS[stage], seed + 1000 * s + t, budget)
-                     for t in range(trials)]
-            per_start.append(float(np.mean([hit for hit, _, _ in tries])))
-            closest.extend(distance for _, _, distance in tries)
+        per_start, closest = _tries(states, trials, lambda s, start, t: expert_probe(
+            env.unwrapped, start.state, TARGET_TASKS[stage], seed + 1000 * s + t, budget(start)))
         _record(results, "expert", per_start, closest, trials, TARGET_TASKS[stage])
 
         probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs),
@@ -214,13 +212,8 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
         if model is not None:
             probes["policy"] = lambda obs, k: model.predict(obs, deterministic=False)[0]
         for name, act in probes.items():
-            per_start, closest = [], []
-            for s, (state, used, last_action) in enumerate(states):
-                budget = None if episode_steps is None else episode_steps - used
-                tries = [run_probe(env, state, seed + 1000 * s + t, act, decisions, budget, last_action)
-                         for t in range(trials)]
-                per_start.append(float(np.mean([hit for hit, _, _ in tries])))
-                closest.extend(distance for _, _, distance in tries)
+            per_start, closest = _tries(states, trials, lambda s, start, t, act=act: run_probe(
+                env, start.state, seed + 1000 * s + t, act, decisions, budget(start), start.last_action))
             _record(results, name, per_start, closest, trials, TARGET_TASKS[stage])
     finally:
         env.close()
@@ -228,6 +221,17 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
             "starts": len(states), "steps_used": [start.used for start in states], "episode_steps": episode_steps,
             "start_distance": float(np.median(start_distance)),
             "trials": trials, "decisions": decisions, "probes": results}
+
+
+def _tries(states: list[Start], trials: int, try_once: Any) -> tuple[list[float], list[float]]:
+    """``try_once(start_index, start, trial) -> (hit, steps, closest)`` ``trials`` times from every start: the hit rate
+    per start and every try's closest distance."""
+    per_start, closest = [], []
+    for s, start in enumerate(states):
+        tries = [try_once(s, start, t) for t in range(trials)]
+        per_start.append(float(np.mean([hit for hit, _, _ in tries])))
+        closest.extend(distance for _, _, distance in tries)
+    return per_start, closest
 
 
 def _record(results: dict[str, Any], name: str, per_start: list[float], closest: list[float], trials: int,
