@@ -125,6 +125,28 @@ def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int,
     return False, steps, closest
 
 
+def prior_policy(env: Any, library: Any) -> Any:
+    """The library's frozen priors as a :class:`SkillPolicy` over ``env`` (a ``SkillEnvWrapper``), to sample from."""
+    from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
+
+    return SkillPolicy(env.observation_space, skill_storage_space(library), lambda _: 0.0, library=library)
+
+
+def prior_choice(priors: Any, obs: np.ndarray, forced: int | None = None, mean_arg: bool = False) -> np.ndarray:
+    """A flat ``[d, z]`` action from the priors at ``obs``: ``d ~ p_d`` (or ``forced``), ``z ~ p_z(.|s, d)`` (or its
+    mean with ``mean_arg``)."""
+    import torch as th
+
+    if forced is None and not mean_arg:
+        return priors.predict_prior(obs[None])[0]
+    obs_tensor, _ = priors.obs_to_tensor(obs[None])
+    with th.no_grad():
+        dist = priors.prior(obs_tensor)
+        skill = dist.sample_skills() if forced is None else th.tensor([forced])
+        z = dist.squash(dist.mean[th.arange(1), skill]) if mean_arg else dist.rsample_arg(skill)
+    return priors.to_flat(skill, z).numpy()[0]
+
+
 def expert_probe(env: Any, state: np.ndarray, task: str, seed: int, budget: int | None) -> tuple[bool, int, float]:
     """From ``state``, the scripted expert's plan for ``task`` alone (plan randomisation drawn with ``seed``), for at
     most ``budget`` env steps (``None``: until its plan ends): was ``task`` done, in how many env steps, and how close
@@ -153,7 +175,6 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
     (``None``: tries without a time limit). ``hold``: also each skill forced for every decision."""
     import torch as th
 
-    from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv, subtask_distance
     from sb3_extract.library import SkillLibrary
     from sb3_extract.wrapper import SkillEnvWrapper
@@ -164,7 +185,7 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
     th.manual_seed(seed)
     library = SkillLibrary.load(library_path, device="cpu")
     env = SkillEnvWrapper(KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None), library)
-    priors = SkillPolicy(env.observation_space, skill_storage_space(library), lambda _: 0.0, library=library)
+    priors = prior_policy(env, library)
     model = None
     try:
         if model_path:
@@ -185,14 +206,7 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
               f"goal (median; done below COMPLETION_THRESHOLD)", flush=True)
 
         def prior_action(obs: np.ndarray, forced: int | None = None, mean_arg: bool = False) -> np.ndarray:
-            if forced is None and not mean_arg:
-                return priors.predict_prior(obs[None])[0]
-            obs_tensor, _ = priors.obs_to_tensor(obs[None])
-            with th.no_grad():
-                dist = priors.prior(obs_tensor)
-                skill = dist.sample_skills() if forced is None else th.tensor([forced])
-                z = dist.squash(dist.mean[th.arange(1), skill]) if mean_arg else dist.rsample_arg(skill)
-            return priors.to_flat(skill, z).numpy()[0]
+            return prior_choice(priors, obs, forced, mean_arg)
 
         def budget(start: Start) -> int | None:
             return None if episode_steps is None else episode_steps - start.used

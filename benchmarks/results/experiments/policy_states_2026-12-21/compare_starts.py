@@ -93,28 +93,20 @@ def main() -> None:
             print(f"  used {start.used:3d} {describe(env, start.state)}")
             print(f"      expert, no time limit: {len(done)}/{args.trials} done (steps {done}); closest "
                   f"{[round(c, 3) for _, _, c in tries]}")
-    from sb3_extract.algos.prior_sac.policies import SkillPolicy, skill_storage_space
-
-    priors = SkillPolicy(wrapped.observation_space, skill_storage_space(library), lambda _: 0.0, library=library)
-    import torch as th
+    priors = stage_probe.prior_policy(wrapped, library)
 
     def act(obs: np.ndarray, k: int) -> np.ndarray:
-        if args.first_skill is None or k > 0:
-            return priors.predict_prior(obs[None])[0]
-        obs_tensor, _ = priors.obs_to_tensor(obs[None])
-        with th.no_grad():
-            skill = th.tensor([args.first_skill])
-            return priors.to_flat(skill, priors.prior(obs_tensor).rsample_arg(skill)).numpy()[0]
+        return stage_probe.prior_choice(priors, obs, args.first_skill if k == 0 else None)
 
+    # each case: the simulator state and the last action (the arm's: what a previous-action library starts from)
     pairs = list(zip(groups["expert"], groups["policy"], strict=False))
-    for name, make in (("expert's scene, policy's arm", lambda e, p: with_arm(env, e.state, p.state)),
-                       ("policy's scene, expert's arm", lambda e, p: with_arm(env, p.state, e.state)),
-                       ("expert's start as it is", lambda e, p: e.state),
-                       ("policy's start as it is", lambda e, p: p.state)):
+    for name, make in (("expert's scene, policy's arm", lambda e, p: (with_arm(env, e.state, p.state), p.last_action)),
+                       ("policy's scene, expert's arm", lambda e, p: (with_arm(env, p.state, e.state), e.last_action)),
+                       ("expert's start as it is", lambda e, p: (e.state, e.last_action)),
+                       ("policy's start as it is", lambda e, p: (p.state, p.last_action))):
         expert_hits = prior_hits = tries = 0
         for i, (e, p) in enumerate(pairs):
-            state = make(e, p)
-            last = e.last_action if "expert's arm" in name or name.startswith("expert's start") else p.last_action
+            state, last = make(e, p)
             for t in range(args.trials):
                 expert_hits += stage_probe.expert_probe(env, state, task, 7_000 + 100 * i + t, None)[0]
                 prior_hits += stage_probe.run_probe(wrapped, state, 9_000 + 100 * i + t, act, args.decisions, None,
