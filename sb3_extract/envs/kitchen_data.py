@@ -151,6 +151,7 @@ def generator_config(
     action_noise: float = 0.03,
     variation: float = 1.0,
     keep_failures: bool = False,
+    retreat_turn: float = 0.0,
 ) -> dict[str, Any]:
     """
     Everything besides the episode count and seed that decides the generated data: :data:`GENERATOR_VERSION`, a hash
@@ -165,6 +166,7 @@ def generator_config(
         "action_noise": float(action_noise),
         "variation": float(variation),
         "keep_failures": bool(keep_failures),
+        "retreat_turn": float(retreat_turn),
     }
 
 
@@ -213,6 +215,7 @@ def generate_episode(
     variation: float = 1.0,
     keep_failures: bool = False,
     draw: int = 0,
+    retreat_turn: float = 0.0,
 ) -> dict[str, Any]:
     """
     Roll out the scripted expert for one episode.
@@ -226,6 +229,8 @@ def generate_episode(
     :param keep_failures: let the expert retry failed subtasks (twice) and go on after a subtask it gave up on;
         otherwise the episode ends where a failed attempt began (if that leaves at least one step)
     :param draw: which draw of the episode (clean data draws an incomplete episode again; 0: the first)
+    :param retreat_turn: largest turn (rad) of the hand about each world axis as it backs off after each subtask
+        (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
     :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
         ``truncations``, ``infos``) plus ``seed``, ``order`` and ``wasted`` (steps of attempts that ended without
         their subtask done)
@@ -240,7 +245,13 @@ def generate_episode(
     env.reset(seed=env_seed)
     obs = perturb_start(env, rng)
     expert = KitchenExpert(
-        env, order, rng=rng, variation=variation, action_noise=action_noise, retries=2 if keep_failures else 0
+        env,
+        order,
+        rng=rng,
+        variation=variation,
+        action_noise=action_noise,
+        retries=2 if keep_failures else 0,
+        retreat_turn=retreat_turn,
     )
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_info(env, expert.current_task, 0, len(order), 0)]
@@ -292,8 +303,14 @@ def generate_episode(
 def _episode_job(args: tuple) -> dict[str, Any]:
     # clean data: an episode that does not complete its order is drawn again (new start, plans and noise), up to
     # MAX_DRAWS times; if no draw completes, the first one is kept
-    index, seed, order, max_steps, action_noise, variation, keep_failures = args
-    settings = dict(max_steps=max_steps, action_noise=action_noise, variation=variation, keep_failures=keep_failures)
+    index, seed, order, max_steps, action_noise, variation, keep_failures, retreat_turn = args
+    settings = dict(
+        max_steps=max_steps,
+        action_noise=action_noise,
+        variation=variation,
+        keep_failures=keep_failures,
+        retreat_turn=retreat_turn,
+    )
     first = episode = generate_episode(index, seed, order, **settings)
     draws = 1
     while not keep_failures and not episode["terminations"].any() and draws < MAX_DRAWS:
@@ -366,6 +383,7 @@ def generate_kitchen_dataset(
     verbose: bool = False,
     progress: bool = False,
     keep_failures: bool = False,
+    retreat_turn: float = 0.0,
 ) -> Path:
     """
     Generate the scripted kitchen dataset.
@@ -383,6 +401,8 @@ def generate_kitchen_dataset(
     :param verbose: print progress
     :param progress: show a progress bar of the generated episodes
     :param keep_failures: keep failed attempts, retries and what follows them (see :func:`generate_episode`)
+    :param retreat_turn: largest turn (rad) of the hand about each world axis as it backs off after each subtask, so
+        that subtasks start from varied hand orientations (see :func:`generate_episode`; 0: off)
     :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
     :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
     """
@@ -393,13 +413,16 @@ def generate_kitchen_dataset(
         raise ValueError(f"episodes must be positive, got {episodes}")
     if workers <= 0:
         raise ValueError(f"workers must be positive, got {workers}")
+    if retreat_turn < 0:
+        raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
     check_orders(orders)
     register_envs()
     final, dataset_id = _resolve_target(out)
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} already exists: pass overwrite=True (--overwrite) or choose another path")
     jobs = [
-        (i, seed, tuple(orders[i % len(orders)]), max_steps, action_noise, variation, keep_failures) for i in range(episodes)
+        (i, seed, tuple(orders[i % len(orders)]), max_steps, action_noise, variation, keep_failures, retreat_turn)
+        for i in range(episodes)
     ]
     start = time.time()
     from tqdm.auto import tqdm
@@ -462,7 +485,7 @@ def generate_kitchen_dataset(
                     "first_draw_complete": None if keep_failures else float(np.mean([d == 1 for d in draws])),
                     "seed": seed,
                     "workers": workers,
-                    **generator_config(orders, max_steps, action_noise, variation, keep_failures),
+                    **generator_config(orders, max_steps, action_noise, variation, keep_failures, retreat_turn),
                     "seconds": elapsed,
                     "steps_per_second": steps / max(elapsed, 1e-9),
                 },
@@ -576,6 +599,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--action-noise", type=float, default=0.03)
     parser.add_argument("--overwrite", action="store_true")
     parser.add_argument("--keep-failures", action="store_true", help="keep failed attempts and retries (robustness studies)")
+    parser.add_argument(
+        "--retreat-turn", type=float, default=0.0, help="largest turn (rad) of the hand per world axis after each subtask"
+    )
     args = parser.parse_args(argv)
     generate_kitchen_dataset(
         args.out,
@@ -587,6 +613,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         overwrite=args.overwrite,
         verbose=True,
         keep_failures=args.keep_failures,
+        retreat_turn=args.retreat_turn,
     )
 
 

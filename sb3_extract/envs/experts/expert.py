@@ -64,6 +64,9 @@ class KitchenExpert:
     :param variation: scale of the plan randomisation (0: nominal plans)
     :param action_noise: standard deviation of the Gaussian noise added to actions (before clipping)
     :param retries: how many times a failed subtask plan is restarted
+    :param retreat_turn: largest turn (rad) of the hand about each world axis while it backs off after a subtask
+        (:class:`~sb3_extract.envs.experts.plans.PlanParams`): the next subtask then starts from varied hand
+        orientations (0: off, the plans as before)
     :param smoothing: weight ``beta`` of the previous action in an exponential smoothing of the actions,
         ``a_t = (1 - beta) a_t^{ctrl} + beta a_{t-1}``: at contact speeds the controller's output oscillates from step
         to step, and the smoothing damps that (0: off). It lags the controller by about ``beta / (1 - beta)`` steps
@@ -78,6 +81,7 @@ class KitchenExpert:
         action_noise: float = 0.0,
         retries: int = 2,
         smoothing: float = ACTION_SMOOTHING,
+        retreat_turn: float = 0.0,
     ) -> None:
         self.env = _kitchen_env(env)
         self.tasks = validate_tasks(tasks)
@@ -88,6 +92,9 @@ class KitchenExpert:
         if not 0.0 <= smoothing < 1.0:
             raise ValueError(f"smoothing must be in [0, 1), got {smoothing}")
         self.smoothing = float(smoothing)
+        if retreat_turn < 0:
+            raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
+        self.retreat_turn = float(retreat_turn)
         self.controller = CartesianController(
             self.env.model, self.env.data, joint_limits=self.env.kitchen.robot_env.robot_pos_bound[:7]
         )
@@ -116,7 +123,7 @@ class KitchenExpert:
 
     def _new_plan(self) -> None:
         task = self.tasks[self.task_index]
-        params = PlanParams.sample(self.rng, self.variation)
+        params = PlanParams.sample(self.rng, self.variation, retreat_turn=self.retreat_turn)
         model, data, site = self.env.model, self.env.data, self.controller.site_id
         self._plan = make_plan(task, model, data, params, site, rng=self.rng if self.variation > 0 else None)
         self._phase = 0

@@ -12,13 +12,13 @@ site, so a bar grasped ``GRASP_DEPTH`` ahead of the site sits between the pads.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from sb3_extract.envs.experts.controller import gripper_rotation, rot_z
+from sb3_extract.envs.experts.controller import gripper_rotation, rot_x, rot_y, rot_z
 
 GRASP_DEPTH = 0.025
 KNOB_DEPTH = 0.036
@@ -108,25 +108,38 @@ class Waypoint:
 
 @dataclass
 class PlanParams:
-    """Random variation of one skill execution (all zero / one: the nominal plan)."""
+    """
+    Random variation of one skill execution (all zero / one: the nominal plan).
+
+    ``retreat_turn`` (roll, pitch, yaw about the world x, y, z axes, rad) turns the hand while it backs off at the end
+    of the plan, so the next subtask starts from a hand orientation the plan itself would not leave.
+    """
 
     offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
     speed_scale: float = 1.0
     goal_scale: float = 1.0
     standoff: float = STANDOFF
+    retreat_turn: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
-    def sample(cls, rng: np.random.Generator, scale: float = 1.0) -> PlanParams:
+    def sample(cls, rng: np.random.Generator, scale: float = 1.0, retreat_turn: float = 0.0) -> PlanParams:
         """
         :param rng: random generator
         :param scale: 0 for the nominal plan, 1 for the dataset's variation
+        :param retreat_turn: largest turn (rad) of the hand about each world axis while it retreats, drawn uniformly
+            (0: the hand keeps its orientation, and no random number is drawn for it, so the plans stay as before)
         """
-        return cls(
+        params = cls(
             offset=rng.uniform(-1.0, 1.0, 3) * np.array([0.004, 0.004, 0.006]) * scale,
             speed_scale=float(np.exp(rng.uniform(-0.3, 0.3) * scale)),
             goal_scale=float(1.0 + rng.uniform(0.0, 0.15) * scale),
             standoff=STANDOFF + float(rng.uniform(-0.03, 0.03) * scale),
         )
+        if retreat_turn < 0:
+            raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
+        if retreat_turn > 0:
+            params.retreat_turn = rng.uniform(-retreat_turn, retreat_turn, 3)
+        return params
 
 
 def _site(data: Any, name: str) -> np.ndarray:
@@ -177,16 +190,20 @@ def _approach(
     ]
 
 
-def _retreat(data: Any, site_id: int, rot: np.ndarray, distance: float, speed: float, lift: float = 0.0) -> Waypoint:
-    # back off along the approach axis from wherever the hand is when this phase starts
+def _retreat(
+    data: Any, site_id: int, distance: float, speed: float, lift: float = 0.0, turn: np.ndarray | None = None
+) -> Waypoint:
+    # back off along the approach axis from wherever the hand is when this phase starts, turned by `turn`
+    # (PlanParams.retreat_turn) about the world axes
     state: dict[str, np.ndarray] = {}
+    roll, pitch, yaw = np.zeros(3) if turn is None else np.asarray(turn, dtype=np.float64)
 
     def pose(d: Any) -> tuple[np.ndarray, np.ndarray]:
         if "pos" not in state:
             here = d.site_xpos[site_id].copy()
             axis = d.site_xmat[site_id].reshape(3, 3)[:, 2].copy()
             state["pos"] = here - distance * axis + np.array([0.0, 0.0, lift])
-            state["rot"] = d.site_xmat[site_id].reshape(3, 3).copy()
+            state["rot"] = rot_z(yaw) @ rot_y(pitch) @ rot_x(roll) @ d.site_xmat[site_id].reshape(3, 3)
         return state["pos"], state["rot"]
 
     return Waypoint("retreat", pose, gripper=1.0, speed=speed, tol=0.02, max_steps=20, settle=0.04)
@@ -217,7 +234,7 @@ def _door_plan(
     angle0 = float(data.qpos[qadr])
     rot0 = gripper_rotation(yaw=yaw0 + yaw_gain * angle0, pitch=pitch)
     # no jitter across the fingers: a bar held off-centre pushes one finger open and slips as the wrist turns
-    p = PlanParams(p.offset * np.array([0.0, 1.0, 1.0]), p.speed_scale, p.goal_scale, p.standoff)
+    p = replace(p, offset=p.offset * np.array([0.0, 1.0, 1.0]))
     handle0 = _site(data, site)
     # the fingers straddle the bar 1 cm off-centre, away from the door, so the inner pad clears the door face
     shift0 = rot_z(angle0) @ (0.01 * np.asarray(outward, dtype=np.float64))
@@ -244,7 +261,7 @@ def _door_plan(
 
     plan.append(Waypoint("pull", pull, gripper=0.0, speed=pull_speed * p.speed_scale, max_steps=70, until=opened))
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
-    plan.append(_retreat(data, ee_site, rot0, 0.12, RETREAT_SPEED * p.speed_scale))
+    plan.append(_retreat(data, ee_site, 0.12, RETREAT_SPEED * p.speed_scale, turn=p.retreat_turn))
     return plan
 
 
@@ -312,7 +329,7 @@ def plan_slide_cabinet(model: Any, data: Any, p: PlanParams, ee_site: int) -> li
         )
     )
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
-    plan.append(_retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * p.speed_scale))
+    plan.append(_retreat(data, ee_site, 0.12, RETREAT_SPEED * p.speed_scale, turn=p.retreat_turn))
     return plan
 
 
@@ -364,7 +381,7 @@ def _knob_plan(model: Any, data: Any, p: PlanParams, site: str, qadr: int, ee_si
         )
     )
     plan.append(Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=4, min_steps=4))
-    plan.append(_retreat(data, ee_site, rot0, 0.12, RETREAT_SPEED * p.speed_scale))
+    plan.append(_retreat(data, ee_site, 0.12, RETREAT_SPEED * p.speed_scale, turn=p.retreat_turn))
     return plan
 
 
@@ -407,7 +424,7 @@ def plan_light_switch(model: Any, data: Any, p: PlanParams, ee_site: int) -> lis
             max_steps=35,
             until=lambda d: d.qpos[17] <= -0.62,
         ),
-        _retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * s),
+        _retreat(data, ee_site, 0.12, RETREAT_SPEED * s, turn=p.retreat_turn),
     ]
     for wp in plan[:3]:
         wp.smoothing = PRECISE_SMOOTHING
@@ -422,7 +439,7 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
     rot = gripper_rotation(roll=-np.pi / 2)
     handle = _site(data, "kettle_site")
     # no vertical jitter of the grasp point here (see below)
-    p = PlanParams(p.offset * np.array([1.0, 1.0, 0.0]), p.speed_scale, p.goal_scale, p.standoff)
+    p = replace(p, offset=p.offset * np.array([1.0, 1.0, 0.0]))
     # line up precisely before sliding in: the open fingertips clear the handle by 8 mm above and below
     # (the upper finger also sags 3 mm under gravity, hence the grasp point 2 mm above the bar's axis), slowly and with
     # little action noise
@@ -461,7 +478,7 @@ def plan_kettle(model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.rand
             settle=0.02,
         ),
         Waypoint("release", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5),
-        _retreat(data, ee_site, rot, 0.12, RETREAT_SPEED * s, lift=0.03),
+        _retreat(data, ee_site, 0.12, RETREAT_SPEED * s, lift=0.03, turn=p.retreat_turn),
     ]
     # carrying with the wrist rolled drifts towards joint 2's limit: hold the posture more firmly
     # and smooth less: a lagging hand misses the precise line-up and lets the carried kettle swing
