@@ -400,9 +400,12 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
 
     made: list[Path] = []
 
+    settings: list[dict] = []
+
     def fake_generate(path, **kwargs):
         (Path(path) / "data").mkdir(parents=True)
         made.append(Path(path))
+        settings.append(kwargs)
         return Path(path)
 
     monkeypatch.setattr(kitchen_data, "generate_kitchen_dataset", fake_generate)
@@ -418,6 +421,9 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     monkeypatch.setattr(kitchen_data, "generator_source_hash", lambda: "0" * 12)  # an edited expert
     third = prepare_dataset(tmp_path, config, None)
     assert third not in (first, second) and len(made) == 3
+    turned = {"dataset": {**config["dataset"], "retreat_turn": 0.4}}  # another setting of the expert: another folder
+    fourth = prepare_dataset(tmp_path, turned, None)
+    assert fourth not in (first, second, third) and made[-1] == fourth and settings[-1]["retreat_turn"] == 0.4
 
 
 def _write(path: Path, rows: list[tuple]) -> None:

@@ -130,6 +130,7 @@ def test_generator_config_names_the_settings():
     config = generator_config()
     assert config["generator_version"] >= 2 and len(config["source"]) == 12 and not config["keep_failures"]
     assert generator_config(keep_failures=True) != config and generator_config(action_noise=0.0) != config
+    assert config["retreat_turn"] == 0.0 and generator_config(retreat_turn=0.4) != config
 
 
 def test_default_path_follows_the_environment(monkeypatch, tmp_path):

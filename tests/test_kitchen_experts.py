@@ -132,3 +132,53 @@ def test_smoothing_damps_action_changes():
     assert changes[0.6] < changes[0.0]
     with pytest.raises(ValueError, match="smoothing"):
         KitchenExpert(env, ("microwave",), smoothing=1.0)
+
+
+def _retreat_turn_angle(retreat_turn):
+    # how far (rad) the hand's orientation turned over the microwave's retreat, and how far it ended from the phase's
+    # target orientation
+    env = KitchenTaskEnv(tasks=("microwave",), max_episode_steps=None)
+    env.reset(seed=4)
+    expert = KitchenExpert(env, ("microwave",), rng=np.random.default_rng(4), retreat_turn=retreat_turn)
+
+    def angle(a, b):
+        return float(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0)))
+
+    start = target = None
+    for _ in range(200):
+        action = expert.act()
+        in_retreat = not expert.finished and expert._plan[expert._phase].name == "retreat"
+        if in_retreat and start is None:
+            start = expert.controller.rotation
+            target = expert._plan[expert._phase].pose(env.data)[1]
+        if start is not None and not in_retreat:
+            break
+        env.step(action)
+    assert start is not None, "the microwave plan never reached its retreat"
+    return angle(start, expert.controller.rotation), angle(target, expert.controller.rotation)
+
+
+def test_retreat_turn_turns_the_hand_as_it_backs_off():
+    kept, _ = _retreat_turn_angle(0.0)
+    turned, left = _retreat_turn_angle(0.4)
+    assert kept < 0.05
+    # at most 0.4 rad about each world axis; the phase ends within its orientation tolerance (10 x 2 cm -> 0.2 rad)
+    assert 0.1 < turned < 3 ** 0.5 * 0.4 + 0.2 and left < 0.2
+    with pytest.raises(ValueError, match="retreat_turn"):
+        KitchenExpert(KitchenTaskEnv(tasks=("microwave",)), ("microwave",), retreat_turn=-0.1)
+
+
+def test_retreat_turn_zero_draws_the_plans_of_before():
+    # the option draws its random numbers only when on: the default expert's plans (and data) stay as they were
+    from sb3_extract.envs.experts import PlanParams
+
+    rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
+    plain, off = PlanParams.sample(rng_a), PlanParams.sample(rng_b, retreat_turn=0.0)
+    assert rng_a.random() == rng_b.random()
+    np.testing.assert_array_equal(plain.offset, off.offset)
+    np.testing.assert_array_equal(off.retreat_turn, np.zeros(3))
+    on = PlanParams.sample(np.random.default_rng(7), retreat_turn=0.3)
+    np.testing.assert_array_equal(on.offset, plain.offset)
+    assert np.all(np.abs(on.retreat_turn) <= 0.3) and np.any(on.retreat_turn != 0)
+    with pytest.raises(ValueError, match="retreat_turn"):
+        PlanParams.sample(np.random.default_rng(0), retreat_turn=-1.0)
