@@ -12,6 +12,8 @@ as `stage_probe.py`'s ``priors`` probe, no time limit) from each. If the arm's p
 scene with the policy's arm fails like the policy's start, and the policy's scene with the expert's arm succeeds.
 
     python compare_starts.py --library LIB --model RUN/model_60000.zip [--starts 6] [--stage 2]
+    python compare_starts.py --library NEW_LIB --model RUN/model_60000.zip --model-library LIB   # another library's
+                                                                                                # skills from them
 """
 
 from __future__ import annotations
@@ -62,6 +64,9 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--library", required=True)
     parser.add_argument("--model", required=True)
+    parser.add_argument("--model-library", default=None,
+                        help="the library the model was trained with, if not --library: the policy's starts come from "
+                             "it, the skills and priors probed from them from --library")
     parser.add_argument("--starts", type=int, default=6)
     parser.add_argument("--stage", type=int, default=2)
     parser.add_argument("--trials", type=int, default=4)
@@ -79,10 +84,14 @@ def main() -> None:
     task = TARGET_TASKS[args.stage]
     library = SkillLibrary.load(args.library, device="cpu")
     wrapped = SkillEnvWrapper(KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None), library)
-    model = PriorSAC.load(args.model, env=wrapped, device="cpu")
+    own = wrapped
+    if args.model_library is not None:
+        own = SkillEnvWrapper(KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None),
+                              SkillLibrary.load(args.model_library, device="cpu"))
+    model = PriorSAC.load(args.model, env=own, device="cpu")
     groups = {
         "expert": stage_probe.expert_starts(args.stage, args.starts, 30_000),
-        "policy": stage_probe.model_starts(model, wrapped, args.stage, args.starts, 30_000),
+        "policy": stage_probe.model_starts(model, own, args.stage, args.starts, 30_000),
     }
     env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
     for name, starts in groups.items():
