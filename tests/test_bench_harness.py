@@ -46,7 +46,7 @@ from harness.config import builtin, load_config, milestones, parse_budgets  # no
 from harness.evaluation import run_one  # noqa: E402
 from harness.report import report_table, write_report  # noqa: E402
 from harness.results import append_row, finished, read_rows  # noqa: E402
-from harness.sweep import prepare_dataset  # noqa: E402
+from harness.sweep import prepare_dataset, run_dir  # noqa: E402
 
 
 def test_stage_probe_starts_where_the_expert_begins_the_next_subtask():
@@ -424,6 +424,16 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     turned = {"dataset": {**config["dataset"], "retreat_turn": 0.4}}  # another setting of the expert: another folder
     fourth = prepare_dataset(tmp_path, turned, None)
     assert fourth not in (first, second, third) and made[-1] == fourth and settings[-1]["retreat_turn"] == 0.4
+
+
+def test_each_table_keeps_its_own_checkpoints(tmp_path):
+    # a variant config with the main table's method names (kitchen_turned_retreats.yaml: another dataset, "extract")
+    # must not find the main table's checkpoints; the main table's runs stay where the docs say
+    main = run_dir(tmp_path, "kitchen", "extract", 0)
+    assert main == tmp_path / "runs" / "extract" / "seed0"
+    turned = run_dir(tmp_path, "turned", "extract", 0)
+    assert turned == tmp_path / "runs" / "turned" / "extract" / "seed0" and turned != main
+    assert run_dir(tmp_path, "ablations", "extract_smdp", 2).parent.parent.name == "ablations"
 
 
 def _write(path: Path, rows: list[tuple]) -> None:

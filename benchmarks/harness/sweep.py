@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from harness.config import CLOSED_LOOP, METHODS, SKILL_METHODS, builtin, load_config, parse_budgets, short_hash
+from harness.config import CLOSED_LOOP, METHODS, SKILL_METHODS, TASK, builtin, load_config, parse_budgets, short_hash
 from harness.evaluation import run_one
 
 
@@ -39,6 +39,14 @@ def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None
                                           workers=int(spec["workers"]), max_steps=int(spec["max_steps"]),
                                           retreat_turn=retreat_turn)
     return path
+
+
+def run_dir(cache: Path, table: str, method: str, seed: int) -> Path:
+    """Where a run keeps its checkpoints: ``runs/<method>/seed<k>`` for the main table, ``runs/<table>/<method>/seed<k>``
+    for any other, so a variant config (another dataset, the same method name) never meets the main table's
+    checkpoints."""
+    runs = cache / "runs" if table == TASK else cache / "runs" / table
+    return runs / method / f"seed{seed}"
 
 
 def _pretrain_config(section: dict[str, Any]) -> Any:
@@ -151,7 +159,7 @@ def sweep(args: argparse.Namespace) -> int:
     # seed-major order: with two jobs, every method's seed 0 comes before any seed 1
     tasks = [{"method": m, "seed": s, "budget": 0 if m == "oracle" else budgets[m], "eval_every": args.eval_every,
               "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{args.table}.csv"),
-              "run_dir": str(cache / "runs" / m / f"seed{s}"), "dataset": str(dataset_path) if uses_data[m] else "",
+              "run_dir": str(run_dir(cache, args.table, m, s)), "dataset": str(dataset_path) if uses_data[m] else "",
               "library": libraries.get(m), "deadline": deadline} for s in seeds for m in methods]
     failures = 0
     if args.jobs <= 1:
