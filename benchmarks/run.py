@@ -24,7 +24,8 @@ overshoot a milestone by up to its length); ``return`` is the deterministic mean
 excluded); ``config`` a hash of the method's settings.
 
 Resuming: rows already in the CSV (same method, seed, milestone) are never recomputed; after every evaluation a run
-saves its model and replay buffer (``<out>/cache/runs/<method>/seed<k>/``), so an interrupted run resumes from its
+saves its model and replay buffer (``<out>/cache/runs/<method>/seed<k>/``; another ``--table``'s under
+``<out>/cache/runs/<table>/``), so an interrupted run resumes from its
 last evaluation (the episode in progress is dropped). Shared artifacts are built once, in the parent process, and
 cached under ``<out>/cache``: the dataset, the EXTRACT extraction and the EXTRACT and SPiRL libraries.
 

@@ -527,7 +527,7 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
     # the wrapper's keyword arguments reach it: skills cut at 2 steps make many more decisions in the same env steps
     from stable_baselines3.common.save_util import load_from_pkl
 
-    decisions = {m: load_from_pkl(next((out / "cache" / "runs" / m / "seed0").glob("buffer_*.pkl"))).size()
+    decisions = {m: load_from_pkl(next(run_dir(out / "cache", "ablations", m, 0).glob("buffer_*.pkl"))).size()
                  for m in ("extract", "thr")}
     assert decisions["thr"] >= 20 and decisions["thr"] > 2 * decisions["extract"], decisions
     write_report(out, "ablations")
@@ -535,8 +535,8 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
 
     # policy_trace.py on the trained model: one record per decision, grouped by stage
     trace = _load_script("policy_trace.py")
-    run_dir = out / "cache" / "runs" / "extract" / "seed0"
-    model, library = str(next(run_dir.glob("model_*.zip"))), str(next((out / "cache").glob("library_*/final_library")))
+    extract_run = run_dir(out / "cache", "ablations", "extract", 0)
+    model, library = str(next(extract_run.glob("model_*.zip"))), str(next((out / "cache").glob("library_*/final_library")))
     log = _run_script("policy_trace.py", "--model", model, "--library", library, "--episodes", "2",
                       "--max-episode-steps", "12", "--json", str(tmp_path / "trace.json"))
     import json
@@ -588,11 +588,11 @@ def test_arguments_are_checked(tmp_path):
 def test_a_run_in_progress_is_not_started_twice(tmp_path):
     import fcntl
 
-    run_dir = tmp_path / "runs" / "sac" / "seed0"
-    run_dir.mkdir(parents=True)
+    sac_run = tmp_path / "runs" / "sac" / "seed0"
+    sac_run.mkdir(parents=True)
     task = {"method": "sac", "seed": 0, "config": {"sac": {}, "env": {}}, "csv": str(tmp_path / "kitchen.csv"),
-            "run_dir": str(run_dir), "budget": 100, "eval_every": 50, "dataset": "d", "library": None}
-    with open(run_dir / ".lock", "w") as held:
+            "run_dir": str(sac_run), "budget": 100, "eval_every": 50, "dataset": "d", "library": None}
+    with open(sac_run / ".lock", "w") as held:
         fcntl.flock(held, fcntl.LOCK_EX)
         assert run_one(task).endswith("is running in another process: skipped here")
-    assert not (tmp_path / "kitchen.csv").exists() and not (run_dir / "state.json").exists()
+    assert not (tmp_path / "kitchen.csv").exists() and not (sac_run / "state.json").exists()
