@@ -137,3 +137,14 @@ def test_default_path_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.setenv("SB3_EXTRACT_DATA", str(tmp_path))
     assert default_dataset_path() == tmp_path / "kitchen-scripted-v0"
     assert SIM_STATE_SPEC is not None
+
+
+def test_turned_retreats_are_recorded_with_the_data(tmp_path):
+    # the setting reaches the episodes and is written beside Minari's metadata; a negative turn is refused up front
+    path = generate_kitchen_dataset(tmp_path / "turned", episodes=1, seed=3, workers=1, max_steps=30, retreat_turn=0.3)
+    record = json.loads((path / "generation.json").read_text())
+    assert record["retreat_turn"] == 0.3 and record["source"] == generator_config()["source"]
+    assert "turned up to 0.3 rad" in load_kitchen_dataset(path).storage.metadata["description"]
+    with pytest.raises(ValueError, match="retreat_turn"):
+        generate_kitchen_dataset(tmp_path / "bad", episodes=1, workers=1, retreat_turn=-0.1)
+    assert not (tmp_path / "bad").exists()

@@ -353,6 +353,7 @@ def _create(
     seed: int,
     action_noise: float,
     variation: float,
+    retreat_turn: float = 0.0,
 ) -> None:
     minari.create_dataset_from_buffers(
         dataset_id=dataset_id,
@@ -364,7 +365,8 @@ def _create(
         code_permalink="sb3_extract/envs/kitchen_data.py",
         description=(
             f"Scripted Franka Kitchen demonstrations: {episodes} episodes of 4 subtasks in {len(orders)} orders "
-            f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}."
+            f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}"
+            + (f", hand turned up to {retreat_turn} rad per axis after each subtask." if retreat_turn else ".")
         ),
         requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
     )
@@ -468,7 +470,7 @@ def generate_kitchen_dataset(
         with warnings.catch_warnings():
             # Minari asks for an author e-mail; a generated local dataset has none
             warnings.filterwarnings("ignore", message=".*author_email.*")
-            _create(minari, dataset_id, buffers, episodes, orders, seed, action_noise, variation)
+            _create(minari, dataset_id, buffers, episodes, orders, seed, action_noise, variation, retreat_turn)
         built = tmp_root / dataset_id
         for data_file in (built / "data").glob("*.hdf5"):
             compress_hdf5(data_file)
