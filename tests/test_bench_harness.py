@@ -410,7 +410,7 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
 
     monkeypatch.setattr(kitchen_data, "generate_kitchen_dataset", fake_generate)
     monkeypatch.setattr(kitchen_data, "load_kitchen_dataset", lambda path: None)
-    config = {"dataset": {"episodes": 3, "seed": 0, "workers": 1, "max_steps": 60}}
+    config = {"dataset": {"episodes": 3, "seed": 0, "workers": 1, "max_steps": 60, "retreat_turn": 0.0}}
     (tmp_path / "dataset_e3_s0").mkdir()  # a stale cache under the old key
     first = prepare_dataset(tmp_path, config, None)
     assert made == [first] and first.name.startswith("dataset_e3_s0_g")

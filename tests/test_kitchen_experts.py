@@ -141,9 +141,6 @@ def _retreat_turn_angle(retreat_turn):
     env.reset(seed=4)
     expert = KitchenExpert(env, ("microwave",), rng=np.random.default_rng(4), retreat_turn=retreat_turn)
 
-    def angle(a, b):
-        return float(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0)))
-
     start = target = None
     for _ in range(200):
         action = expert.act()
@@ -155,7 +152,8 @@ def _retreat_turn_angle(retreat_turn):
             break
         env.step(action)
     assert start is not None, "the microwave plan never reached its retreat"
-    return angle(start, expert.controller.rotation), angle(target, expert.controller.rotation)
+    here = expert.controller.position
+    return expert.controller.pose_error(here, start)[1], expert.controller.pose_error(here, target)[1]
 
 
 def test_retreat_turn_turns_the_hand_as_it_backs_off():

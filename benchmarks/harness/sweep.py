@@ -28,7 +28,7 @@ def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None
         return path
     spec = config["dataset"]
     # the generator's version and settings are in the key: a changed expert never reuses data made by an older one
-    retreat_turn = float(spec.get("retreat_turn", 0.0))
+    retreat_turn = float(spec["retreat_turn"])
     generator = kitchen_data.generator_config(max_steps=int(spec["max_steps"]), retreat_turn=retreat_turn)
     path = cache / f"dataset_e{spec['episodes']}_s{spec['seed']}_g{short_hash(generator)}"
     if path.exists():

@@ -16,15 +16,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 REPO = Path(__file__).resolve().parents[4]
 sys.path.insert(0, str(REPO / "benchmarks"))
 sys.path.insert(0, str(REPO))
-
-
-def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle (rad) of the rotation between two orientations."""
-    return float(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0)))
 
 
 def main() -> None:
@@ -57,7 +53,8 @@ def main() -> None:
         model = PriorSAC.load(path, env=wrapped, device="cpu")
         for start in stage_probe.model_starts(model, wrapped, 2, args.starts, 30_000):
             pos, rot = hand(start.state)
-            print(f"{path}: offset {np.round(pos - expert_pos, 3)} m, turned {np.degrees(rotation_angle(expert_rot, rot)):.1f}"
+            turned = np.degrees(Rotation.from_matrix(expert_rot.T @ rot).magnitude())
+            print(f"{path}: offset {np.round(pos - expert_pos, 3)} m, turned {turned:.1f}"
                   f" deg; approach axis {np.round(rot[:, 2], 2)}, x axis {np.round(rot[:, 0], 2)}", flush=True)
 
 
