@@ -123,6 +123,41 @@ def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
         replay.ClosedLoopPlayer(library, actions, segments, begin=5)
 
 
+def test_linear_code_replay_cuts_subtasks_into_windows_and_codes_each_from_held_out_ones():
+    code = _load_script("linear_code_replay.py")
+    labels = np.array([-1, 0, 0, 0, 0, 0, 1, 1, -1])
+    assert code.subtask_stretches(labels, 8) == [(1, 6, 0), (6, 8, 1)]
+    actions = np.arange(18, dtype=np.float64).reshape(9, 2)
+    windows = code.cut_windows(actions, 1, 6, window=3)
+    assert [w.shape for w in windows] == [(3, 2), (3, 2)]
+    np.testing.assert_array_equal(windows[1], [[8, 9], [10, 11], [0, 0]])  # the last one zero padded
+    rng = np.random.default_rng(0)
+    fitted = [rng.normal(size=(code.WINDOW, 9)) for _ in range(6)]
+    codes = code.WindowCodes({(2, 0): fitted}, max_dims=20)
+    # 5 components span 6 centred windows: their own reconstruction is exact; 0 components give the mean
+    np.testing.assert_allclose(codes.project((2, 0), fitted[3], 5), fitted[3], atol=1e-9)
+    np.testing.assert_allclose(codes.project((2, 0), fitted[3], 0), np.mean(fitted, 0), atol=1e-12)
+    other = rng.normal(size=(code.WINDOW, 9))
+    error = [((codes.project((2, 0), other, d) - other) ** 2).sum() for d in (0, 2, 5)]
+    assert error[0] > error[1] > error[2] > 0  # a held-out window: a nearer projection with more components, never exact
+    assert codes.project((2, 1), other, 5) is None  # a group it never saw
+    # a 40-step stretch: a 30-step window and a 10-step one; the actions are clipped to the bounds
+    episode = np.concatenate([np.zeros((5, 9)), fitted[0], fitted[1][:10]])
+    padded = [np.concatenate([w[:10], np.zeros((20, 9))]) for w in fitted]
+    codes = code.WindowCodes({(2, 0): fitted, (2, 1): padded}, max_dims=5)
+    planned = code.coded_actions(codes, episode, 5, 45, 2, dims=5)
+    assert planned.shape == (40, 9) and planned.dtype == np.float32
+    np.testing.assert_allclose(planned, np.clip(episode[5:45], -1, 1), atol=1e-6)
+    assert np.abs(episode).max() > 1.0
+    assert code.coded_actions(codes, episode, 5, 45, 3, dims=5) is None
+    # grouped by extracted skill: every window of a segment in its skill's one group, cut from the segment's start;
+    # steps outside every segment keep their recorded actions
+    pooled = code.WindowCodes({(2, 0): fitted + padded}, max_dims=11)
+    plan = code.skill_coded_plan(pooled, episode, [(5, 35, 2), (35, 45, 2)], dims=11)
+    np.testing.assert_allclose(plan, np.clip(episode, -1, 1), atol=1e-6)
+    assert code.skill_coded_plan(pooled, episode, [(5, 35, 2), (35, 45, 4)], dims=11) is None
+
+
 def test_windows_take_the_argument_prior_mean_at_their_first_recorded_state():
     import numpy as np
     import torch as th

@@ -62,36 +62,45 @@ def _finish_library(run_dir: Path, library: Any) -> Path:
     return final
 
 
-def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
-    """EXTRACT (or ``extract_cl``): embed, cluster, segment (cached extraction), then pretrain the K-skill library
-    (cached)."""
+def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
+    """The method's extraction of the dataset (embed, cluster, segment), cached under ``cache/extraction_<key>``, the
+    key naming the dataset folder (itself named by the generator's version), the embedder and the clustering."""
     from sb3_extract.offline.cluster import ClusterConfig, extract_skills
     from sb3_extract.offline.datasets import load_minari
     from sb3_extract.offline.embed import embed_dataset, make_embedder
-    from sb3_extract.offline.extraction_io import load_extraction, save_extraction
-    from sb3_extract.offline.pretrain import pretrain_library
+    from sb3_extract.offline.extraction_io import save_extraction
 
     section = config[method]
     embedder_name = section.get("embedder", "state")
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
-    pretrain = _pretrain_config(section)
-    key = short_hash([str(dataset_path.resolve()), embedder_name, cluster.to_dict()])
+    folder = cache / f"extraction_{short_hash([str(dataset_path.resolve()), embedder_name, cluster.to_dict()])}"
+    if not (folder / "extraction.json").exists():
+        print(f"extracting skills ({embedder_name} embeddings, K={cluster.n_skills}) into {folder}", flush=True)
+        dataset = load_minari(dataset_path)
+        embeddings = embed_dataset(dataset, make_embedder(embedder_name), cache_dir=cache / "embeddings", progress=False)
+        save_extraction(extract_skills(embeddings, cluster), folder,
+                        {"dataset": str(dataset_path), "embedder": {"name": embedder_name}})
+    return folder
+
+
+def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
+    """EXTRACT (or ``extract_cl``): the cached extraction (:func:`prepare_extraction`), then the K-skill library
+    pretrained on it (cached)."""
+    from sb3_extract.offline.datasets import load_minari
+    from sb3_extract.offline.extraction_io import load_extraction
+    from sb3_extract.offline.pretrain import pretrain_library
+
+    extraction_folder = prepare_extraction(cache, dataset_path, config, method)
+    key = extraction_folder.name.removeprefix("extraction_")
+    pretrain = _pretrain_config(config[method])
     run_dir = cache / f"library_{builtin(config, method)}_{short_hash([key, pretrain.to_dict()])}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
-    dataset = load_minari(dataset_path)
-    folder = cache / f"extraction_{key}"
-    if (folder / "extraction.json").exists():
-        extraction = load_extraction(folder)[0]
-    else:
-        print(f"extracting skills ({embedder_name} embeddings, K={cluster.n_skills}) into {folder}", flush=True)
-        embeddings = embed_dataset(dataset, make_embedder(embedder_name), cache_dir=cache / "embeddings", progress=False)
-        extraction = extract_skills(embeddings, cluster)
-        save_extraction(extraction, folder, {"dataset": str(dataset_path), "embedder": {"name": embedder_name}})
     print(f"pretraining the {method} library in {run_dir}", flush=True)
     resume = run_dir.exists() and any((run_dir / "checkpoints").glob("*.pt"))
-    library = pretrain_library(dataset, extraction, pretrain, out_dir=run_dir, resume=resume,
-                               embedder={"name": embedder_name}, action_low=-np.ones(9), action_high=np.ones(9))
+    library = pretrain_library(load_minari(dataset_path), load_extraction(extraction_folder)[0], pretrain,
+                               out_dir=run_dir, resume=resume, embedder={"name": config[method].get("embedder", "state")},
+                               action_low=-np.ones(9), action_high=np.ones(9))
     return _finish_library(run_dir, library)
 
 
