@@ -228,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     dims = [int(d) for d in args.dims.split(",")]
-    result = evaluate(args.dataset, args.episodes, args.fit_episodes, dims, args.robot_noise, args.extraction, args.pool_windows)
+    result = evaluate(args.dataset, args.episodes, args.fit_episodes, dims, args.robot_noise, args.extraction,
+                      args.pool_windows)
     keys = ["raw"] + [f"pca {d}" for d in dims]
     print(f"{'subtask':<15} {'attempts':>8} " + " ".join(f"{k:>7}" for k in keys))
     for name, row in result["per_subtask"].items():
