@@ -174,12 +174,15 @@ def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int
     envs: dict[str, Any] = {}
     tally: dict[str, dict[str, list[int]]] = defaultdict(lambda: defaultdict(list))
 
-    def run(name: str, state: np.ndarray, plan: np.ndarray, seed: int) -> int:
-        if name not in envs:
+    def start(name: str, state: np.ndarray, seed: int) -> Any:
+        if name not in envs:  # one env per subtask, reused: building a kitchen costs far more than a reset
             envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=robot_noise)
-        env = envs[name]
-        env.reset(seed=seed)
-        env.set_sim_state(state)
+        envs[name].reset(seed=seed)
+        envs[name].set_sim_state(state)
+        return envs[name]
+
+    def run(name: str, state: np.ndarray, plan: np.ndarray, seed: int) -> int:
+        env = start(name, state, seed)
         for action in plan:
             env.step(action)
         return int(subtask_done(env.data.qpos, name))
@@ -190,10 +193,7 @@ def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int
                 episode_plans = {d: skill_coded_plan(codes, actions, segments[index], d) for d in dims}
             for begin, end, subtask in stretches:
                 name = ALL_SUBTASKS[subtask]
-                envs.setdefault(name, KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=robot_noise))
-                envs[name].reset(seed=0)
-                envs[name].set_sim_state(states[begin])
-                if subtask_done(envs[name].data.qpos, name):
+                if subtask_done(start(name, states[begin], 0).data.qpos, name):
                     continue  # already done where the expert started it
                 seed = seeds[index] + begin
                 tally[name]["raw"].append(run(name, states[begin], actions[begin:end].astype(np.float32), seed))
