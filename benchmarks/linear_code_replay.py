@@ -40,8 +40,11 @@ from typing import Any
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:  # `python benchmarks/linear_code_replay.py` from a checkout without an install
-    sys.path.insert(0, str(REPO))
+for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without an install; skill_replay.py beside it
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
+
+from skill_replay import _runs, episode_seeds  # noqa: E402  (the same stretches and replay seeds as its per-subtask replay)
 
 #: window length: the skills' maximum length in the benchmark
 WINDOW = 30
@@ -49,14 +52,7 @@ WINDOW = 30
 
 def subtask_stretches(subtask_labels: np.ndarray, n_actions: int) -> list[tuple[int, int, int]]:
     """Contiguous runs ``(begin, end, subtask)`` of the episode's non-negative subtask labels (one per action)."""
-    labels = np.asarray(subtask_labels)[:n_actions]
-    runs, begin = [], 0
-    for t in range(1, len(labels) + 1):
-        if t == len(labels) or labels[t] != labels[begin]:
-            if labels[begin] >= 0:
-                runs.append((begin, t, int(labels[begin])))
-            begin = t
-    return runs
+    return _runs(np.asarray(subtask_labels)[:n_actions])
 
 
 def cut_windows(actions: np.ndarray, begin: int, end: int, window: int = WINDOW) -> list[np.ndarray]:
@@ -151,8 +147,7 @@ def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int
         raise ValueError(f"{dataset_path} has {dataset.total_episodes} episodes: fewer than --episodes {episodes} plus "
                          "the episodes to fit the codes on; pass a smaller --episodes")
     segments = None if extraction_path is None else _segments_by_episode(extraction_path, dataset.total_episodes)
-    metadata = dataset.storage.get_episode_metadata(range(dataset.total_episodes))
-    seeds = [i if m.get("seed") is None else int(m["seed"]) for i, m in enumerate(metadata)]
+    seeds = episode_seeds(dataset)
     replayed, groups = [], defaultdict(list)
     for index, episode in enumerate(dataset.iterate_episodes()):
         if index >= episodes + fit_episodes:

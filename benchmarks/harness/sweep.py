@@ -62,9 +62,18 @@ def _finish_library(run_dir: Path, library: Any) -> Path:
     return final
 
 
+def extraction_key(dataset_path: Path, config: dict[str, Any], method: str = "extract") -> str:
+    """Names the dataset folder (itself named by the generator's version), the embedder and the clustering."""
+    from sb3_extract.offline.cluster import ClusterConfig
+
+    section = config[method]
+    cluster = ClusterConfig.from_dict(section.get("cluster", {}))
+    return short_hash([str(dataset_path.resolve()), section.get("embedder", "state"), cluster.to_dict()])
+
+
 def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
-    """The method's extraction of the dataset (embed, cluster, segment), cached under ``cache/extraction_<key>``, the
-    key naming the dataset folder (itself named by the generator's version), the embedder and the clustering."""
+    """The method's extraction of the dataset (embed, cluster, segment), cached under
+    ``cache/extraction_<extraction_key>``."""
     from sb3_extract.offline.cluster import ClusterConfig, extract_skills
     from sb3_extract.offline.datasets import load_minari
     from sb3_extract.offline.embed import embed_dataset, make_embedder
@@ -73,7 +82,7 @@ def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], 
     section = config[method]
     embedder_name = section.get("embedder", "state")
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
-    folder = cache / f"extraction_{short_hash([str(dataset_path.resolve()), embedder_name, cluster.to_dict()])}"
+    folder = cache / f"extraction_{extraction_key(dataset_path, config, method)}"
     if not (folder / "extraction.json").exists():
         print(f"extracting skills ({embedder_name} embeddings, K={cluster.n_skills}) into {folder}", flush=True)
         dataset = load_minari(dataset_path)
@@ -91,9 +100,9 @@ def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any
     from sb3_extract.offline.pretrain import pretrain_library
 
     extraction_folder = prepare_extraction(cache, dataset_path, config, method)
-    key = extraction_folder.name.removeprefix("extraction_")
     pretrain = _pretrain_config(config[method])
-    run_dir = cache / f"library_{builtin(config, method)}_{short_hash([key, pretrain.to_dict()])}"
+    key = short_hash([extraction_key(dataset_path, config, method), pretrain.to_dict()])
+    run_dir = cache / f"library_{builtin(config, method)}_{key}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     print(f"pretraining the {method} library in {run_dir}", flush=True)
