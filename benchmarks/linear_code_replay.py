@@ -93,14 +93,22 @@ class WindowCodes:
         return recon.reshape(window.shape)
 
 
+def part_index(window_index: int, parts: int | None) -> int:
+    """The group index of the ``window_index``-th window of a stretch: itself (``parts=None``), or capped at
+    ``parts - 1`` (``parts=1``: one group for every window)."""
+    if parts is not None and parts < 1:
+        raise ValueError(f"parts must be None or >= 1, got {parts}")
+    return window_index if parts is None else min(window_index, parts - 1)
+
+
 def coded_actions(codes: WindowCodes, actions: np.ndarray, begin: int, end: int, group: int, dims: int,
-                  low: float = -1.0, high: float = 1.0, by_index: bool = True) -> np.ndarray | None:
+                  low: float = -1.0, high: float = 1.0, parts: int | None = None) -> np.ndarray | None:
     """``actions[begin:end]`` with every window (cut from ``begin``) replaced by its ``dims``-d reconstruction in group
-    ``(group, window index)`` (``by_index=False``: ``(group, 0)`` for every window), clipped to the action bounds;
-    ``None`` if a window's group was never fitted."""
+    ``(group, part_index(window index, parts))``, clipped to the action bounds; ``None`` if a window's group was never
+    fitted."""
     planned = []
     for k, window in enumerate(cut_windows(actions, begin, end)):
-        recon = codes.project((group, k if by_index else 0), window, dims)
+        recon = codes.project((group, part_index(k, parts)), window, dims)
         if recon is None:
             return None
         planned.append(recon[: min(WINDOW, end - begin - k * WINDOW)])
@@ -120,12 +128,13 @@ def _segments_by_episode(extraction_path: str, n_episodes: int) -> dict[int, lis
 
 
 def skill_coded_plan(codes: WindowCodes, actions: np.ndarray, segments: list[tuple[int, int, int]],
-                     dims: int) -> np.ndarray | None:
+                     dims: int, parts: int = 1) -> np.ndarray | None:
     """The whole episode as the per-skill codes reconstruct it: each segment ``(start, end, skill)`` cut into windows
-    from its start, each window coded in its skill's group (actions outside every segment are kept)."""
+    from its start, each window coded in group ``(skill, part)``, ``part`` the window's index in its segment capped at
+    ``parts - 1`` (``parts=1``: one code per skill; actions outside every segment are kept)."""
     planned = actions.astype(np.float32).copy()
     for start, end, skill in segments:
-        coded = coded_actions(codes, actions, start, end, skill, dims, by_index=False)
+        coded = coded_actions(codes, actions, start, end, skill, dims, parts=parts)
         if coded is None:
             return None
         planned[start:end] = coded
@@ -133,10 +142,13 @@ def skill_coded_plan(codes: WindowCodes, actions: np.ndarray, segments: list[tup
 
 
 def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int], robot_noise: float,
-             extraction_path: str | None = None, pool_windows: bool = False) -> dict[str, Any]:
+             extraction_path: str | None = None, pool_windows: bool = False, segment_parts: int = 1) -> dict[str, Any]:
     """Fit the window codes on episodes ``[episodes, episodes + fit_episodes)`` and replay the subtasks of the first
     ``episodes`` episodes with the raw actions and with each code size of ``dims`` (grouped by subtask and window
-    index, or by subtask alone with ``pool_windows``, or with ``extraction_path`` by extracted skill)."""
+    index, or by subtask alone with ``pool_windows``, or with ``extraction_path`` by extracted skill and, with
+    ``segment_parts`` > 1, by the window's index in its segment capped at ``segment_parts - 1``)."""
+    if segment_parts < 1:
+        raise ValueError(f"--segment-parts must be >= 1, got {segment_parts}")
     from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
 
@@ -163,7 +175,8 @@ def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int
                     groups[(subtask, 0 if pool_windows else k)].append(window)
         else:
             for start, end, skill in segments[index]:
-                groups[(skill, 0)].extend(cut_windows(actions, start, end))
+                for k, window in enumerate(cut_windows(actions, start, end)):
+                    groups[(skill, part_index(k, segment_parts))].append(window)
     codes = WindowCodes(groups, max(dims))
 
     envs: dict[str, Any] = {}
@@ -185,7 +198,7 @@ def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int
     try:
         for index, actions, stretches, states in replayed:
             if segments is not None:
-                episode_plans = {d: skill_coded_plan(codes, actions, segments[index], d) for d in dims}
+                episode_plans = {d: skill_coded_plan(codes, actions, segments[index], d, segment_parts) for d in dims}
             for begin, end, subtask in stretches:
                 name = ALL_SUBTASKS[subtask]
                 if subtask_done(start(name, states[begin], 0).data.qpos, name):
@@ -194,7 +207,7 @@ def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int
                 tally[name]["raw"].append(run(name, states[begin], actions[begin:end].astype(np.float32), seed))
                 for d in dims:
                     if segments is None:
-                        plan = coded_actions(codes, actions, begin, end, subtask, d, by_index=not pool_windows)
+                        plan = coded_actions(codes, actions, begin, end, subtask, d, parts=1 if pool_windows else None)
                     else:
                         plan = None if episode_plans[d] is None else episode_plans[d][begin:end]
                     if plan is not None:
@@ -205,7 +218,7 @@ def evaluate(dataset_path: str, episodes: int, fit_episodes: int, dims: list[int
     per_subtask = {name: {"attempts": len(t["raw"]), **{key: float(np.mean(v)) for key, v in t.items()}}
                    for name, t in sorted(tally.items())}
     return {"dataset": dataset_path, "extraction": extraction_path, "episodes": episodes, "fit_episodes": fit_episodes,
-            "pool_windows": pool_windows, "dims": dims, "per_subtask": per_subtask}
+            "pool_windows": pool_windows, "segment_parts": segment_parts, "dims": dims, "per_subtask": per_subtask}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -215,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="group the windows by this extraction's skills (default: by subtask and window index)")
     parser.add_argument("--pool-windows", action="store_true",
                         help="one code per subtask over all its windows (default: one per subtask and window index)")
+    parser.add_argument("--segment-parts", type=int, default=1,
+                        help="with --extraction: one code per skill and window index in the segment, the index capped "
+                             "at this minus 1 (default 1: one code per skill)")
     parser.add_argument("--episodes", type=int, default=40, help="episodes whose subtasks are replayed")
     parser.add_argument("--fit-episodes", type=int, default=400, help="episodes after those the codes are fitted on")
     parser.add_argument("--dims", default="0,5,10,20", help="comma-separated code sizes (0: the windows' mean)")
@@ -224,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     dims = [int(d) for d in args.dims.split(",")]
     result = evaluate(args.dataset, args.episodes, args.fit_episodes, dims, args.robot_noise, args.extraction,
-                      args.pool_windows)
+                      args.pool_windows, args.segment_parts)
     keys = ["raw"] + [f"pca {d}" for d in dims]
     print(f"{'subtask':<15} {'attempts':>8} " + " ".join(f"{k:>7}" for k in keys))
     for name, row in result["per_subtask"].items():

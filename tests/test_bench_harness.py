@@ -156,6 +156,17 @@ def test_linear_code_replay_cuts_subtasks_into_windows_and_codes_each_from_held_
     plan = code.skill_coded_plan(pooled, episode, [(5, 35, 2), (35, 45, 2)], dims=11)
     np.testing.assert_allclose(plan, np.clip(episode, -1, 1), atol=1e-6)
     assert code.skill_coded_plan(pooled, episode, [(5, 35, 2), (35, 45, 4)], dims=11) is None
+    # with parts: a segment's second window in group (skill, 1); parts=2 caps every later window there too
+    assert [code.part_index(k, 2) for k in range(4)] == [0, 1, 1, 1]
+    assert [code.part_index(k, None) for k in range(3)] == [0, 1, 2] and code.part_index(5, 1) == 0
+    with pytest.raises(ValueError, match="parts"):
+        code.part_index(0, 0)
+    plan = code.skill_coded_plan(codes, episode, [(5, 45, 2)], dims=5, parts=2)
+    np.testing.assert_allclose(plan[5:45], np.clip(episode[5:45], -1, 1), atol=1e-6)
+    # one code per skill (the default): the second window coded in the first window's group, no longer exact
+    pooled_plan = code.skill_coded_plan(codes, episode, [(5, 45, 2)], dims=5)
+    np.testing.assert_allclose(pooled_plan[5:35], np.clip(episode[5:35], -1, 1), atol=1e-6)
+    assert not np.allclose(pooled_plan[35:45], np.clip(episode[35:45], -1, 1), atol=1e-3)
 
 
 def test_windows_take_the_argument_prior_mean_at_their_first_recorded_state():

@@ -49,3 +49,6 @@ variants:
   extract_k3: {base: extract, cluster: {n_skills: 3}}
   extract_k5: {base: extract, cluster: {n_skills: 5}}
   extract_k15: {base: extract, cluster: {n_skills: 15}}
+  # an upper bound for the extraction (docs/benchmarks.md item 15): skills from the data's subtask labels instead
+  # of clusters, each subtask's 30-step windows as 3 skills (its first, second, and third and later windows)
+  extract_subtasks_parts3: {base: extract, skills_from: subtasks, parts: 3}

@@ -20,11 +20,11 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "kitchen.yaml
 SECTION_KEYS: dict[str, set[str]] = {
     "dataset": {"episodes", "seed", "workers", "max_steps", "retreat_turn"},
     "env": {"max_episode_steps", "gamma"},
-    "extract": {"embedder", "cluster", "pretrain", "algo", "wrapper"},
+    "extract": {"embedder", "cluster", "skills_from", "parts", "pretrain", "algo", "wrapper"},
     "spirl": {"horizon", "pretrain", "algo", "wrapper"},
     "sac": {"algo"},
     "bc_sac": {"bc", "algo"},
-    "extract_cl": {"embedder", "cluster", "pretrain", "algo", "wrapper"},
+    "extract_cl": {"embedder", "cluster", "skills_from", "parts", "pretrain", "algo", "wrapper"},
     "spirl_cl": {"horizon", "pretrain", "algo", "wrapper"},
     "variants": set(),  # any names: see load_config
 }

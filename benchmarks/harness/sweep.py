@@ -67,8 +67,30 @@ def extraction_key(dataset_path: Path, config: dict[str, Any], method: str = "ex
     from sb3_extract.offline.cluster import ClusterConfig
 
     section = config[method]
+    if "skills_from" in section:  # skills from the data's labels: no embedder, no clustering
+        return short_hash([str(dataset_path.resolve()), _labelled_skills(section)])
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
     return short_hash([str(dataset_path.resolve()), section.get("embedder", "state"), cluster.to_dict()])
+
+
+def _labelled_skills(section: dict[str, Any]) -> dict[str, Any]:
+    """``skills_from: subtasks`` (the only source: the scripted data's per-step subtask labels), ``parts`` skills per
+    subtask of the pretraining's ``max_len`` steps each (:mod:`sb3_extract.offline.labelled`)."""
+    source, parts = section["skills_from"], int(section.get("parts", 1))
+    if source != "subtasks":
+        raise ValueError(f"skills_from: {source!r} is not known: 'subtasks' (the data's subtask labels) is")
+    return {"skills_from": source, "parts": parts, "max_len": int(section.get("pretrain", {}).get("max_len", 30))}
+
+
+def _subtask_extraction(dataset_path: Path, section: dict[str, Any]) -> Any:
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS
+    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
+    from sb3_extract.offline.labelled import extraction_from_labels
+
+    spec = _labelled_skills(section)
+    labels = [np.asarray(episode.infos["subtask"])[: len(episode.actions)].astype(np.int64)
+              for episode in load_kitchen_dataset(dataset_path).iterate_episodes()]
+    return extraction_from_labels(labels, len(ALL_SUBTASKS), max_len=spec["max_len"], parts=spec["parts"])
 
 
 def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
@@ -81,9 +103,13 @@ def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], 
 
     section = config[method]
     embedder_name = section.get("embedder", "state")
-    cluster = ClusterConfig.from_dict(section.get("cluster", {}))
     folder = cache / f"extraction_{extraction_key(dataset_path, config, method)}"
-    if not (folder / "extraction.json").exists():
+    if "skills_from" in section and not (folder / "extraction.json").exists():
+        print(f"skills from the data's subtask labels into {folder}", flush=True)
+        save_extraction(_subtask_extraction(dataset_path, section), folder,
+                        {"dataset": str(dataset_path), **_labelled_skills(section)})
+    elif not (folder / "extraction.json").exists():
+        cluster = ClusterConfig.from_dict(section.get("cluster", {}))
         print(f"extracting skills ({embedder_name} embeddings, K={cluster.n_skills}) into {folder}", flush=True)
         dataset = load_minari(dataset_path)
         embeddings = embed_dataset(dataset, make_embedder(embedder_name), cache_dir=cache / "embeddings", progress=False)

@@ -135,7 +135,8 @@ def report_extraction(folder: Path, out: Path, options: argparse.Namespace, note
     from sb3_extract.offline.extraction_io import load_extraction
 
     result, meta = load_extraction(folder)
-    n_skills = int(result.clusterer.config.n_skills)
+    n_skills = (int(result.clusterer.config.n_skills) if result.clusterer is not None
+                else max((s.skill for s in result.segments), default=-1) + 1)
     written = {"skill_lengths": viz.plot_skill_lengths(result.segments, out / "skill_lengths.png", n_skills,
                                                         title=f"Skill lengths ({folder})")}
     need_data = options.pca or options.filmstrips
@@ -147,7 +148,9 @@ def report_extraction(folder: Path, out: Path, options: argparse.Namespace, note
     if dataset is not None and len(dataset) != len(result.labels):
         raise ValueError(f"The dataset has {len(dataset)} trajectories but the extraction {folder} labelled "
                          f"{len(result.labels)}: pass the dataset it was made from (--dataset)")
-    if options.pca:
+    if options.pca and result.clusterer is None:
+        notes.append("pca skipped: the extraction's skills come from given labels, not from clustered embeddings")
+    elif options.pca:
         rng = np.random.default_rng(options.seed)
         chosen = np.sort(rng.choice(len(result.labels), size=min(options.n_trajectories, len(result.labels)), replace=False))
         try:

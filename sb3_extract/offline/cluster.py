@@ -460,7 +460,8 @@ class ExtractionResult:
 
     :param labels: smoothed per-step labels per trajectory
     :param segments: skill segments (see :func:`segment`)
-    :param clusterer: the fitted model (save it to label new demos later)
+    :param clusterer: the fitted model (save it to label new demos later); ``None`` for an extraction from given
+        labels (:func:`sb3_extract.offline.labelled.extraction_from_labels`)
     :param stats: JSON-serialisable summary: ``segments_per_skill``, ``steps_per_skill``,
         ``length_histogram`` (per skill: ``bin_edges``, ``counts``), ``mean_length_per_skill``, ``n_short_segments``,
         ``silhouette`` (on a sample), ``label_change_fraction`` (raw labels altered by smoothing), timings
@@ -468,7 +469,7 @@ class ExtractionResult:
 
     labels: list[np.ndarray]
     segments: list[Segment]
-    clusterer: SkillClusterer
+    clusterer: SkillClusterer | None
     stats: dict[str, Any] = field(default_factory=dict)
 
 

@@ -4,7 +4,8 @@
     segments.csv        one row per segment: trajectory,start,end,skill (end exclusive; trajectory indices of
                         the dataset after bad trajectories were skipped, see ``kept_trajectories``)
     labels.npz          smoothed per-step labels: ``labels`` (all steps concatenated) and ``lengths``
-    clustering.npz/json the fitted clustering model (:meth:`SkillClusterer.save`)
+    clustering.npz/json the fitted clustering model (:meth:`SkillClusterer.save`); absent for an extraction from
+                        given labels (:mod:`sb3_extract.offline.labelled`)
     stats.json          extraction statistics (segments per skill, length histograms, silhouette, timings)
 
 The folder is written under a temporary name and renamed into place, so an existing extraction is replaced only
@@ -57,7 +58,8 @@ def save_extraction(result: ExtractionResult, folder: str | Path, metadata: dict
         flat = np.concatenate(result.labels).astype(np.int64) if result.labels else np.zeros(0, dtype=np.int64)
         with open(tmp / "labels.npz", "wb") as handle:
             np.savez(handle, labels=flat, lengths=lengths)
-        result.clusterer.save(tmp / "clustering.npz")
+        if result.clusterer is not None:  # an extraction from given labels has none
+            result.clusterer.save(tmp / "clustering.npz")
         (tmp / "stats.json").write_text(json.dumps(jsonable(result.stats), indent=2, sort_keys=True))
         meta = {"format": EXTRACTION_FORMAT, "format_version": EXTRACTION_VERSION, **jsonable(metadata)}
         (tmp / "extraction.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
@@ -80,6 +82,6 @@ def load_extraction(folder: str | Path) -> tuple[ExtractionResult, dict[str, Any
     with np.load(folder / "labels.npz", allow_pickle=False) as data:
         flat, lengths = data["labels"], data["lengths"]
     labels = np.split(flat, np.cumsum(lengths)[:-1]) if len(lengths) else []
-    clusterer = SkillClusterer.load(folder / "clustering.npz")
+    clusterer = SkillClusterer.load(folder / "clustering.npz") if (folder / "clustering.npz").exists() else None
     stats = json.loads((folder / "stats.json").read_text())
     return ExtractionResult(labels=labels, segments=segments, clusterer=clusterer, stats=stats), meta

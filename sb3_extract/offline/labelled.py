@@ -1,0 +1,88 @@
+"""Skills from given per-step labels (e.g. a dataset's subtask annotations) instead of clustering, and skills split
+into parts.
+
+EXTRACT finds its skills without labels (:mod:`sb3_extract.offline.cluster`). Where a dataset is annotated, the
+annotation gives an *oracle* extraction: what the unsupervised one could at best recover, and so the measure of
+what the clustering costs (``benchmarks/linear_code_replay.py --extraction``, ``skill_replay.py --per-subtask``).
+
+A long segment runs for several skill windows (``max_len`` steps each). :func:`split_into_parts` gives each window
+of a segment its own skill: piece ``j`` (steps ``start + j * max_len`` to ``start + (j + 1) * max_len``) of a
+segment of skill ``k`` becomes skill
+
+.. math::
+
+    k' = k \\cdot P + \\min(j, P - 1)
+
+for ``P = parts``, so a decoder no longer has to tell the first window of a skill from its third by its argument
+alone, and the policy picks "the burner's approach" and "its knob turn" as two skills. ``parts = 1`` leaves the
+segments as they are. The last part holds every later window (``start + (P - 1) * max_len`` to the segment's end).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sb3_extract.offline.cluster import ClusterConfig, ExtractionResult, Segment, _length_histograms, segment
+
+__all__ = ["extraction_from_labels", "split_into_parts"]
+
+
+def split_into_parts(segments: Sequence[Segment], max_len: int, parts: int) -> list[Segment]:
+    """Cut every segment into ``max_len``-step pieces from its start, piece ``j`` of skill ``k`` becoming skill
+    ``k * parts + min(j, parts - 1)`` (the pieces from the last part on stay one segment).
+
+    :param segments: segments of skills ``0..K-1``
+    :param max_len: the skills' window length (the skill model's ``max_len``)
+    :param parts: ``P``, parts per skill (``1``: the segments unchanged)
+    :return: segments of skills ``0..K * P - 1``, in the input's order
+    """
+    if max_len < 1:
+        raise ValueError(f"max_len must be >= 1, got {max_len}")
+    if parts < 1:
+        raise ValueError(f"parts must be >= 1, got {parts}")
+    out: list[Segment] = []
+    for seg in segments:
+        for part in range(parts):
+            start = seg.start + part * max_len
+            if start >= seg.end:
+                break
+            end = seg.end if part == parts - 1 else min(seg.end, start + max_len)
+            out.append(Segment(seg.trajectory, start, end, seg.skill * parts + part))
+    return out
+
+
+def extraction_from_labels(
+    labels: Sequence[np.ndarray], n_labels: int, max_len: int = 30, parts: int = 1, min_segment_length: int = 1
+) -> ExtractionResult:
+    """An extraction whose skills are given: one skill per label value (per label and part with ``parts > 1``).
+
+    :param labels: per trajectory ``(T_i,)`` integer labels in ``0..n_labels-1``, one per action
+    :param n_labels: the number of label values (skills before the split into parts)
+    :param max_len: the skills' window length, for :func:`split_into_parts`
+    :param parts: parts per label (see :func:`split_into_parts`)
+    :param min_segment_length: runs of one label shorter than this are dropped (as the clustering's segments)
+    :return: an :class:`~sb3_extract.offline.cluster.ExtractionResult` with ``n_labels * parts`` skills, per-step
+        labels that name each step's skill, and no clusterer (it cannot label new demonstrations)
+    """
+    if n_labels < 1:
+        raise ValueError(f"n_labels must be >= 1, got {n_labels}")
+    checked = []
+    for i, lab in enumerate(labels):
+        lab = np.asarray(lab)
+        if lab.ndim != 1 or not np.issubdtype(lab.dtype, np.integer):
+            raise ValueError(f"Labels of trajectory {i} must be a 1-d integer array, got {lab.dtype} {lab.shape}")
+        if len(lab) and (lab.min() < 0 or lab.max() >= n_labels):
+            raise ValueError(f"Labels of trajectory {i} lie in [{lab.min()}, {lab.max()}], outside 0..{n_labels - 1}: "
+                             "give every step a label (e.g. the subtask it works towards)")
+        checked.append(lab.astype(np.int64))
+    runs = segment(checked, ClusterConfig(n_skills=n_labels, min_segment_length=min_segment_length))
+    segments = split_into_parts(runs, max_len, parts)
+    step_labels = [lab * parts for lab in checked]  # steps of dropped runs keep part 0 of their label
+    for seg in segments:
+        step_labels[seg.trajectory][seg.start : seg.end] = seg.skill
+    n_skills = n_labels * parts
+    stats = {"source": "labels", "n_labels": n_labels, "parts": parts, "max_len": max_len, "n_skills": n_skills,
+             "n_segments": len(segments), **_length_histograms(segments, n_skills)}
+    return ExtractionResult(labels=step_labels, segments=segments, clusterer=None, stats=stats)
