@@ -46,7 +46,7 @@ from harness.config import builtin, load_config, milestones, parse_budgets  # no
 from harness.evaluation import run_one  # noqa: E402
 from harness.report import report_table, write_report  # noqa: E402
 from harness.results import append_row, finished, read_rows  # noqa: E402
-from harness.sweep import prepare_dataset, run_dir  # noqa: E402
+from harness.sweep import extraction_key, prepare_dataset, prepare_extraction, run_dir  # noqa: E402
 
 
 def test_stage_probe_starts_where_the_expert_begins_the_next_subtask():
@@ -470,6 +470,40 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     turned = {"dataset": {**config["dataset"], "retreat_turn": 0.4}}  # another setting of the expert: another folder
     fourth = prepare_dataset(tmp_path, turned, None)
     assert fourth not in (first, second, third) and made[-1] == fourth and settings[-1]["retreat_turn"] == 0.4
+
+
+def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path):
+    from sb3_extract.envs.kitchen_data import generate_kitchen_dataset, load_kitchen_dataset
+    from sb3_extract.offline.extraction_io import load_extraction
+
+    path = generate_kitchen_dataset(tmp_path / "kitchen", episodes=2, seed=3, workers=1, max_steps=90)
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    variants = tmp_path / "ablations.yaml"
+    variants.write_text("base_config: base.yaml\nvariants:\n"
+                        "  sub2: {base: extract, skills_from: subtasks, parts: 2}\n"
+                        "  sub3: {base: extract, skills_from: subtasks, parts: 3}\n"
+                        "  bad: {base: extract, skills_from: words}\n")
+    config = load_config(variants)
+    keys = {m: extraction_key(path, config, m) for m in ("extract", "sub2", "sub3")}
+    assert len(set(keys.values())) == 3
+    folder = prepare_extraction(tmp_path / "cache", path, config, "sub2")
+    assert folder.name == f"extraction_{keys['sub2']}"
+    result = load_extraction(folder)[0]
+    assert result.clusterer is None
+    max_len = config["sub2"]["pretrain"]["max_len"]  # the skills' window: the pretraining's
+    for index, episode in enumerate(load_kitchen_dataset(path).iterate_episodes()):
+        subtask = np.asarray(episode.infos["subtask"])[: len(episode.actions)]
+        mine = [s for s in result.segments if s.trajectory == index]
+        assert mine[0].start == 0 and mine[-1].end == len(subtask)  # every step in one segment
+        for seg in mine:
+            assert np.all(subtask[seg.start : seg.end] == seg.skill // 2)  # one subtask per segment
+            run_start = seg.start
+            while run_start > 0 and subtask[run_start - 1] == subtask[seg.start]:
+                run_start -= 1
+            assert seg.skill % 2 == min((seg.start - run_start) // max_len, 1)  # its part of the subtask
+    assert any(s.skill % 2 == 1 for s in result.segments)  # a subtask ran past one window
+    with pytest.raises(ValueError, match="'subtasks'"):
+        extraction_key(path, config, "bad")
 
 
 def test_each_table_keeps_its_own_checkpoints(tmp_path):
