@@ -63,7 +63,8 @@ def _finish_library(run_dir: Path, library: Any) -> Path:
 
 
 def extraction_key(dataset_path: Path, config: dict[str, Any], method: str = "extract") -> str:
-    """Names the dataset folder (itself named by the generator's version), the embedder and the clustering."""
+    """Names the dataset folder (itself named by the generator's version), the embedder and the clustering (or the
+    labelled skills' source, parts and window length)."""
     from sb3_extract.offline.cluster import ClusterConfig
 
     section = config[method]
@@ -94,8 +95,8 @@ def _subtask_extraction(dataset_path: Path, section: dict[str, Any]) -> Any:
 
 
 def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:
-    """The method's extraction of the dataset (embed, cluster, segment), cached under
-    ``cache/extraction_<extraction_key>``."""
+    """The method's extraction of the dataset (embed, cluster, segment; or, with ``skills_from: subtasks``, the data's
+    subtask labels cut into ``parts``), cached under ``cache/extraction_<extraction_key>``."""
     from sb3_extract.offline.cluster import ClusterConfig, extract_skills
     from sb3_extract.offline.datasets import load_minari
     from sb3_extract.offline.embed import embed_dataset, make_embedder
