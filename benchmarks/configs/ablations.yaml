@@ -52,3 +52,7 @@ variants:
   # an upper bound for the extraction (docs/benchmarks.md item 15): skills from the data's subtask labels instead
   # of clusters, each subtask's 30-step windows as 3 skills (its first, second, and third and later windows)
   extract_subtasks_parts3: {base: extract, skills_from: subtasks, parts: 3}
+  # the same with a stronger skill KL: averaged over 21 skills, alpha_d 0.1 pulls toward the prior 21/8 times less
+  # than over the default's 8 (0.26 is the default's strength); 0.5 is about twice it, so the policy keeps the data's
+  # three-part kettle instead of its own shortcut (item 15)
+  extract_subtasks_parts3_alpha_d_05: {base: extract, skills_from: subtasks, parts: 3, algo: {alpha_d: 0.5}}
