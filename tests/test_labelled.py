@@ -69,3 +69,8 @@ def test_a_library_pretrains_on_labelled_skills_with_parts(tmp_path):
     loaded = SkillLibrary.load(tmp_path / "run" / "library")
     assert library.n_skills == loaded.n_skills == 4 and loaded.clustering is None
     assert loaded.stats["pretrain"]["segments_per_skill"] == [6, 6, 6, 6]
+    # a label whose last part never occurs keeps its skill: the library has n_labels * parts skills all the same
+    short = [np.repeat([0, 1], [len(t) - 4, 4]) for t in dataset]
+    library = pretrain_library(dataset, extraction_from_labels(short, n_labels=2, max_len=8, parts=2),
+                               tiny_config(epochs=1, max_len=8), tmp_path / "short")
+    assert library.n_skills == 4 and library.stats["pretrain"]["segments_per_skill"][3] == 0
