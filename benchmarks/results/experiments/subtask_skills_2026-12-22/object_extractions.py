@@ -37,17 +37,20 @@ def main() -> None:
     parser.add_argument("--out", required=True)
     parser.add_argument("--reference", nargs="*", default=[], help="other extraction folders to score the same way")
     args = parser.parse_args()
-    subtasks = [np.asarray(e.infos["subtask"])[: len(e.actions)] for e in load_kitchen_dataset(args.dataset).iterate_episodes()]
+    episodes = load_kitchen_dataset(args.dataset).iterate_episodes()
+    subtasks = [np.asarray(e.infos["subtask"])[: len(e.actions)] for e in episodes]
     dataset = load_minari(args.dataset)
     for folder in args.reference:
-        print(folder, "purity %.3f, median segment %.0f" % purity(Path(folder), subtasks), flush=True)
+        share, median = purity(Path(folder), subtasks)
+        print(f"{folder} purity {share:.3f}, median segment {median:.0f}", flush=True)
     for name, columns in VARIANTS.items():
         folder = Path(args.out) / f"extraction_{name}"
         if not (folder / "extraction.json").exists():
             embeddings = embed_dataset(dataset, StateEmbedder(indices=list(columns)), cache_dir=None, progress=False)
             save_extraction(extract_skills(embeddings, ClusterConfig(n_skills=8, seed=0)), folder,
                             {"dataset": args.dataset, "embedder": {"name": "state", "kwargs": {"indices": list(columns)}}})
-        print(name, "purity %.3f, median segment %.0f" % purity(folder, subtasks), flush=True)
+        share, median = purity(folder, subtasks)
+        print(f"{name} purity {share:.3f}, median segment {median:.0f}", flush=True)
 
 
 if __name__ == "__main__":
