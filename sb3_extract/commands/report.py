@@ -135,8 +135,7 @@ def report_extraction(folder: Path, out: Path, options: argparse.Namespace, note
     from sb3_extract.offline.extraction_io import load_extraction
 
     result, meta = load_extraction(folder)
-    n_skills = (int(result.clusterer.config.n_skills) if result.clusterer is not None
-                else max((s.skill for s in result.segments), default=-1) + 1)
+    n_skills = result.n_skills
     written = {"skill_lengths": viz.plot_skill_lengths(result.segments, out / "skill_lengths.png", n_skills,
                                                         title=f"Skill lengths ({folder})")}
     need_data = options.pca or options.filmstrips

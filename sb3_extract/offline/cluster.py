@@ -472,6 +472,14 @@ class ExtractionResult:
     clusterer: SkillClusterer | None
     stats: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def n_skills(self) -> int:
+        """K: the clusterer's, else the number an extraction from labels states (a last skill may have no segment),
+        else one more than the largest skill id of the segments."""
+        if self.clusterer is not None:
+            return int(self.clusterer.config.n_skills)
+        return int(self.stats.get("n_skills", max((s.skill for s in self.segments), default=-1) + 1))
+
 
 def _length_histograms(segments: list[Segment], n_skills: int) -> dict[str, Any]:
     lengths = np.array([len(s) for s in segments], dtype=np.int64)

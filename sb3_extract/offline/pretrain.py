@@ -236,10 +236,7 @@ def pretrain_library(
     _check_dataset(dataset)
     segments = segments_to_array(extraction.segments)
     clusterer = getattr(extraction, "clusterer", None)
-    if clusterer is not None:
-        n_skills = int(clusterer.config.n_skills)
-    else:  # skills from given labels state their number (a last skill may have no segment); else the segments say
-        n_skills = int(getattr(extraction, "stats", {}).get("n_skills", segments[:, 3].max(initial=-1) + 1))
+    n_skills = extraction.n_skills if hasattr(extraction, "n_skills") else int(segments[:, 3].max(initial=-1)) + 1
     check_segments(segments, dataset.lengths, max(n_skills, 1))
     language = _language_array(dataset, language_embeddings)
     if config.language_cond and language is None:
