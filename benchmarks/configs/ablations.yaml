@@ -56,3 +56,6 @@ variants:
   # than over the default's 8 (0.26 is the default's strength); 0.5 is about twice it, so the policy keeps the data's
   # three-part kettle instead of its own shortcut (item 15)
   extract_subtasks_parts3_alpha_d_05: {base: extract, skills_from: subtasks, parts: 3, algo: {alpha_d: 0.5}}
+  # closed-loop skills on the subtask skills (item 15's lever 2): the decoder sees the state without the joint
+  # velocities (the copycat test's decoder), so a skill can correct from postures its open-loop code never saw
+  extract_cl_subtasks_parts3_no_qvel_12k: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
