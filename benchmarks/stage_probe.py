@@ -21,12 +21,16 @@ short skill sequences to count how often the next subtask is rewarded:
   from but the skills do not puts the limit on the skills; one the expert cannot finish from either, on how the
   policy got there.
 
+With ``--subtasks N`` a try counts only when the next ``N`` target subtasks are all rewarded (the expert plans all
+``N``): from a policy's state after the microwave, ``--stage 1 --subtasks 2`` asks whether the skills' own way
+through the kettle leaves a state the bottom burner can be done from.
+
 Each probe runs ``--trials`` times from every start. A skill whose rate is near 0 from every start cannot be found by
 exploration near the prior; a clearly positive rate that RL still never exploits points at the critic or the
 exploration schedule instead::
 
     python benchmarks/stage_probe.py --library LIB [--stage 2] [--starts 10] [--trials 10] [--decisions 3]
-        [--model RUN/model_80000.zip] [--hold] [--json probe.json]
+        [--model RUN/model_80000.zip] [--hold] [--subtasks 1] [--json probe.json]
 """
 
 from __future__ import annotations
@@ -99,11 +103,12 @@ def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int, max_s
 
 
 def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int,
-              budget: int | None = None, last_action: np.ndarray | None = None) -> tuple[bool, int, float]:
+              budget: int | None = None, last_action: np.ndarray | None = None,
+              subtasks: int = 1) -> tuple[bool, int, float]:
     """From ``state`` (the wrapper's last action set to ``last_action``, zero if not given), up to ``decisions`` skills
-    chosen by ``act(obs, k) -> flat action`` within ``budget`` env steps (``None``: no limit): was the next target
-    subtask rewarded, how many env steps did it take, and how close did its object come to its goal
-    (``subtask_distance`` at the decision boundaries, the start included)."""
+    chosen by ``act(obs, k) -> flat action`` within ``budget`` env steps (``None``: no limit): were the next
+    ``subtasks`` target subtasks rewarded, how many env steps did it take, and how close did the next one's object
+    come to its goal (``subtask_distance`` at the decision boundaries, the start included)."""
     from sb3_extract.envs.kitchen import subtask_distance
 
     base = env.unwrapped
@@ -118,7 +123,7 @@ def run_probe(env: Any, state: np.ndarray, seed: int, act: Any, decisions: int,
         obs, _, terminated, truncated, info = env.step(act(obs, k))
         steps += int(info["skill_steps"])
         closest = min(closest, subtask_distance(base.data.qpos, task))
-        if base.tasks_completed > stage:
+        if base.tasks_completed >= stage + subtasks:
             return True, steps, closest
         if terminated or truncated:
             break
@@ -147,32 +152,34 @@ def prior_choice(priors: Any, obs: np.ndarray, forced: int | None = None, mean_a
     return priors.to_flat(skill, z).numpy()[0]
 
 
-def expert_probe(env: Any, state: np.ndarray, task: str, seed: int, budget: int | None) -> tuple[bool, int, float]:
-    """From ``state``, the scripted expert's plan for ``task`` alone (plan randomisation drawn with ``seed``), for at
-    most ``budget`` env steps (``None``: until its plan ends): was ``task`` done, in how many env steps, and how close
-    did its object come to its goal (``subtask_distance`` at every step)."""
+def expert_probe(env: Any, state: np.ndarray, tasks: list[str], seed: int,
+                 budget: int | None) -> tuple[bool, int, float]:
+    """From ``state``, the scripted expert's plan for ``tasks`` in order (plan randomisation drawn with ``seed``), for
+    at most ``budget`` env steps (``None``: until its plan ends): were they all done, in how many env steps, and how
+    close did the first one's object come to its goal (``subtask_distance`` at every step)."""
     from sb3_extract.envs.experts import KitchenExpert
     from sb3_extract.envs.kitchen import subtask_distance, subtask_done
 
     env.reset(seed=seed, options={"sim_state": state})
-    expert = KitchenExpert(env, [task], rng=np.random.default_rng(seed), retries=0)
-    closest = subtask_distance(env.data.qpos, task)
+    expert = KitchenExpert(env, list(tasks), rng=np.random.default_rng(seed), retries=0)
+    closest = subtask_distance(env.data.qpos, tasks[0])
     steps = 0
     while not expert.finished and (budget is None or steps < budget):
         env.step(expert.act())
         steps += 1
-        closest = min(closest, subtask_distance(env.data.qpos, task))
-        if subtask_done(env.data.qpos, task):
+        closest = min(closest, subtask_distance(env.data.qpos, tasks[0]))
+        if all(subtask_done(env.data.qpos, task) for task in tasks):
             return True, steps, closest
     return False, steps, closest
 
 
 def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10, decisions: int = 3,
           model_path: str | None = None, seed: int = 30_000, episode_steps: int | None = 280,
-          hold: bool = False) -> dict[str, Any]:
+          hold: bool = False, subtasks: int = 1) -> dict[str, Any]:
     """All probes from all start states; rates of the next subtask being rewarded (see the module docstring).
     ``episode_steps``: the episode's length, so each try gets what the episode has left after its start state
-    (``None``: tries without a time limit). ``hold``: also each skill forced for every decision."""
+    (``None``: tries without a time limit). ``hold``: also each skill forced for every decision. ``subtasks``: a try
+    counts when the next ``subtasks`` target subtasks are all rewarded."""
     import torch as th
 
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv, subtask_distance
@@ -181,6 +188,9 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
 
     if not 0 <= stage < len(TARGET_TASKS):
         raise ValueError(f"--stage must be in [0, {len(TARGET_TASKS) - 1}] (subtasks already done), got {stage}")
+    if not 1 <= subtasks <= len(TARGET_TASKS) - stage:
+        raise ValueError(f"--subtasks must be in [1, {len(TARGET_TASKS) - stage}] after stage {stage}, got {subtasks}")
+    goal = TARGET_TASKS[stage:stage + subtasks]
     th.set_num_threads(1)
     th.manual_seed(seed)
     library = SkillLibrary.load(library_path, device="cpu")
@@ -213,8 +223,8 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
 
         results: dict[str, Any] = {}
         per_start, closest = _tries(states, trials, lambda s, start, t: expert_probe(
-            env.unwrapped, start.state, TARGET_TASKS[stage], seed + 1000 * s + t, budget(start)))
-        _record(results, "expert", per_start, closest, trials, TARGET_TASKS[stage])
+            env.unwrapped, start.state, goal, seed + 1000 * s + t, budget(start)))
+        _record(results, "expert", per_start, closest, trials, goal)
 
         probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs),
                                   "priors, mean z": lambda obs, k: prior_action(obs, mean_arg=True)}
@@ -227,11 +237,12 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
             probes["policy"] = lambda obs, k: model.predict(obs, deterministic=False)[0]
         for name, act in probes.items():
             per_start, closest = _tries(states, trials, lambda s, start, t, act=act: run_probe(
-                env, start.state, seed + 1000 * s + t, act, decisions, budget(start), start.last_action))
-            _record(results, name, per_start, closest, trials, TARGET_TASKS[stage])
+                env, start.state, seed + 1000 * s + t, act, decisions, budget(start), start.last_action, subtasks))
+            _record(results, name, per_start, closest, trials, goal)
     finally:
         env.close()
     return {"library": library_path, "model": model_path, "stage": stage, "next_subtask": TARGET_TASKS[stage],
+            "subtasks": list(goal),
             "starts": len(states), "steps_used": [start.used for start in states], "episode_steps": episode_steps,
             "start_distance": float(np.median(start_distance)),
             "trials": trials, "decisions": decisions, "probes": results}
@@ -249,11 +260,11 @@ def _tries(states: list[Start], trials: int, try_once: Any) -> tuple[list[float]
 
 
 def _record(results: dict[str, Any], name: str, per_start: list[float], closest: list[float], trials: int,
-            task: str) -> None:
+            tasks: list[str]) -> None:
     """Store one probe's rates under ``results[name]`` and print them."""
     results[name] = {"rate": float(np.mean(per_start)), "starts_with_a_hit": int(sum(r > 0 for r in per_start)),
                      "per_start": per_start, "median_closest_distance": float(np.median(closest))}
-    print(f"{name}: next subtask ({task}) rewarded in {results[name]['rate']:.3f} of {trials} x {len(per_start)} "
+    print(f"{name}: next subtask{'s' if len(tasks) > 1 else ''} ({', '.join(tasks)}) rewarded in {results[name]['rate']:.3f} of {trials} x {len(per_start)} "
           f"tries; from {results[name]['starts_with_a_hit']} of {len(per_start)} starts; closest to its goal "
           f"{results[name]['median_closest_distance']:.3f} (median)", flush=True)
 
@@ -270,13 +281,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-steps", type=int, default=280,
                         help="episode length: each try gets what is left of it after its start (0: no limit)")
     parser.add_argument("--hold", action="store_true", help="also each skill forced for every decision")
+    parser.add_argument("--subtasks", type=int, default=1, help="target subtasks a try must finish (in order)")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args(argv)
     if min(args.starts, args.trials, args.decisions) < 1:
         raise SystemExit("--starts, --trials and --decisions must be >= 1")
     os.environ.setdefault("MUJOCO_GL", "egl")
     out = probe(args.library, args.stage, args.starts, args.trials, args.decisions, args.model, args.seed,
-                args.episode_steps or None, args.hold)
+                args.episode_steps or None, args.hold, args.subtasks)
     print(f"start states after {np.median(out['steps_used']):.0f} env steps (median; {out['steps_used']})")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))

@@ -80,12 +80,17 @@ def test_stage_probe_expert_finishes_the_next_subtask_from_a_start_within_its_bu
     try:
         env.reset(seed=0, options={"sim_state": state})
         start_distance = subtask_distance(env.data.qpos, "kettle")
-        hit, steps, closest = probe.expert_probe(env, state, "kettle", seed=0, budget=None)
-        assert hit and 0 < steps < 250 and closest < start_distance
-        hit, steps, closest = probe.expert_probe(env, state, "kettle", seed=0, budget=5)
+        hit, kettle_steps, closest = probe.expert_probe(env, state, ["kettle"], seed=0, budget=None)
+        assert hit and 0 < kettle_steps < 250 and closest < start_distance
+        hit, steps, closest = probe.expert_probe(env, state, ["kettle"], seed=0, budget=5)
         assert not hit and steps == 5  # the budget cuts the plan short
+        # a chain counts only when every subtask of it is done: the kettle alone is not the kettle and the burner
+        hit_both, steps_both, _ = probe.expert_probe(env, state, ["kettle", "bottom burner"], seed=0, budget=None)
+        assert hit_both and steps_both > kettle_steps
     finally:
         env.close()
+    with pytest.raises(ValueError, match="--subtasks must be in"):
+        probe.probe("unused", stage=3, subtasks=2)
 
 
 def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
