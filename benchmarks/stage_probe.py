@@ -12,7 +12,8 @@ short skill sequences to count how often the next subtask is rewarded:
 - ``priors``: the frozen priors sampled (``d ~ p_d``, ``z ~ p_z``, as PriorSAC's warm-up and its prior-regularised
   policy explore), ``--decisions`` skills in a row; ``priors, mean z``: the same with the argument prior's mean (is its
   spread what fails?);
-- ``skill d``: skill ``d`` forced once with ``z ~ p_z(.|s, d)``, then the priors for the remaining decisions;
+- ``skill d``: skill ``d`` forced once with ``z ~ p_z(.|s, d)``, then the priors for the remaining decisions
+  (``--no-skills`` leaves these out: with many skills they are most of the probe's time);
 - ``skill d held`` (with ``--hold``): skill ``d`` forced for every decision, a new ``z ~ p_z(.|s, d)`` each time (a
   subtask the data does as several windows of one skill needs that skill again and again);
 - ``policy``: the model's own stochastic policy (with ``--model``), ``--decisions`` skills in a row;
@@ -30,7 +31,8 @@ exploration near the prior; a clearly positive rate that RL still never exploits
 exploration schedule instead::
 
     python benchmarks/stage_probe.py --library LIB [--stage 2] [--starts 10] [--trials 10] [--decisions 3]
-        [--model RUN/model_80000.zip] [--hold] [--subtasks 1] [--json probe.json]
+        [--model RUN/model_80000.zip] [--hold] [--no-skills] [--subtasks 1]
+        [--json probe.json]
 """
 
 from __future__ import annotations
@@ -175,11 +177,11 @@ def expert_probe(env: Any, state: np.ndarray, tasks: list[str], seed: int,
 
 def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10, decisions: int = 3,
           model_path: str | None = None, seed: int = 30_000, episode_steps: int | None = 280,
-          hold: bool = False, subtasks: int = 1) -> dict[str, Any]:
+          hold: bool = False, subtasks: int = 1, skills: bool = True) -> dict[str, Any]:
     """All probes from all start states; rates of the next subtask being rewarded (see the module docstring).
     ``episode_steps``: the episode's length, so each try gets what the episode has left after its start state
     (``None``: tries without a time limit). ``hold``: also each skill forced for every decision. ``subtasks``: a try
-    counts when the next ``subtasks`` target subtasks are all rewarded."""
+    counts when the next ``subtasks`` target subtasks are all rewarded. ``skills``: the per-skill probes."""
     import torch as th
 
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv, subtask_distance
@@ -228,7 +230,7 @@ def probe(library_path: str, stage: int = 2, starts: int = 10, trials: int = 10,
 
         probes: dict[str, Any] = {"priors": lambda obs, k: prior_action(obs),
                                   "priors, mean z": lambda obs, k: prior_action(obs, mean_arg=True)}
-        for skill in range(library.n_skills):
+        for skill in range(library.n_skills if skills else 0):
             probes[f"skill {skill}"] = lambda obs, k, d=skill: prior_action(obs, d if k == 0 else None)
         if hold:
             for skill in range(library.n_skills):
@@ -281,6 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-steps", type=int, default=280,
                         help="episode length: each try gets what is left of it after its start (0: no limit)")
     parser.add_argument("--hold", action="store_true", help="also each skill forced for every decision")
+    parser.add_argument("--no-skills", action="store_true", help="leave out the per-skill probes")
     parser.add_argument("--subtasks", type=int, default=1, help="target subtasks a try must finish (in order)")
     parser.add_argument("--json", default=None, help="also write the results here")
     args = parser.parse_args(argv)
@@ -288,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--starts, --trials and --decisions must be >= 1")
     os.environ.setdefault("MUJOCO_GL", "egl")
     out = probe(args.library, args.stage, args.starts, args.trials, args.decisions, args.model, args.seed,
-                args.episode_steps or None, args.hold, args.subtasks)
+                args.episode_steps or None, args.hold, args.subtasks,
+                not args.no_skills)
     print(f"start states after {np.median(out['steps_used']):.0f} env steps (median; {out['steps_used']})")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1))

@@ -640,6 +640,12 @@ def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):
     assert set(probe["probes"]) == {"expert", "priors", "priors, mean z", "skill 0", "skill 1", "policy"}
     assert all(len(p["per_start"]) == 1 and 0.0 <= p["rate"] <= 1.0 for p in probe["probes"].values())
     assert probe["steps_used"] == [0]  # stage 0 is where the episode begins
+    chain = _load_script("stage_probe.py").probe(library, stage=0, starts=1, trials=1, decisions=1, model_path=model,
+                                                 subtasks=2, skills=False)
+    assert set(chain["probes"]) == {"expert", "priors", "priors, mean z", "policy"}
+    assert chain["subtasks"] == ["microwave", "kettle"]
+    # one skill of at most 10 steps cannot do two subtasks
+    assert all(p["rate"] == 0.0 for name, p in chain["probes"].items() if name != "expert")
 
 
 def test_csv_survives_a_cut_line_and_rejects_foreign_files(tmp_path):
