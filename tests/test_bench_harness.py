@@ -487,10 +487,11 @@ def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path)
     variants.write_text("base_config: base.yaml\nvariants:\n"
                         "  sub2: {base: extract, skills_from: subtasks, parts: 2}\n"
                         "  sub3: {base: extract, skills_from: subtasks, parts: 3}\n"
+                        "  rew2: {base: extract, skills_from: rewards, parts: 2}\n"
                         "  bad: {base: extract, skills_from: words}\n")
     config = load_config(variants)
-    keys = {m: extraction_key(path, config, m) for m in ("extract", "sub2", "sub3")}
-    assert len(set(keys.values())) == 3
+    keys = {m: extraction_key(path, config, m) for m in ("extract", "sub2", "sub3", "rew2")}
+    assert len(set(keys.values())) == 4
     folder = prepare_extraction(tmp_path / "cache", path, config, "sub2")
     assert folder.name == f"extraction_{keys['sub2']}"
     result = load_extraction(folder)[0]
@@ -507,6 +508,17 @@ def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path)
                 run_start -= 1
             assert seg.skill % 2 == min((seg.start - run_start) // max_len, 1)  # its part of the subtask
     assert any(s.skill % 2 == 1 for s in result.segments)  # a subtask ran past one window
+    # cut at the rewards (an episode long enough for two subtasks): the first subtask's segment ends at its reward,
+    # where the expert's own label still runs on (it puts the object down and backs off)
+    longer = generate_kitchen_dataset(tmp_path / "kitchen2", episodes=1, seed=3, workers=1, max_steps=200)
+    by_reward = load_extraction(prepare_extraction(tmp_path / "cache", longer, config, "rew2"))[0]
+    episode = next(iter(load_kitchen_dataset(longer).iterate_episodes()))
+    first_reward = int(np.flatnonzero(np.asarray(episode.rewards) > 0)[0])
+    subtask = np.asarray(episode.infos["subtask"])[: len(episode.actions)]
+    assert subtask[first_reward + 1] == subtask[first_reward]  # the expert's label runs past the reward
+    assert first_reward + 1 in {s.end for s in by_reward.segments}
+    after = next(s for s in by_reward.segments if s.start == first_reward + 1)
+    assert after.skill // 2 != subtask[first_reward] and after.skill % 2 == 0  # the next subtask's first part
     with pytest.raises(ValueError, match="'subtasks'"):
         extraction_key(path, config, "bad")
 

@@ -8,7 +8,7 @@ from _offline_data import make_dataset, tiny_config
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.cluster import Segment
 from sb3_extract.offline.extraction_io import load_extraction, save_extraction
-from sb3_extract.offline.labelled import extraction_from_labels, split_into_parts
+from sb3_extract.offline.labelled import extraction_from_labels, labels_until_reward, split_into_parts
 from sb3_extract.offline.pretrain import pretrain_library
 
 
@@ -74,3 +74,15 @@ def test_a_library_pretrains_on_labelled_skills_with_parts(tmp_path):
     library = pretrain_library(dataset, extraction_from_labels(short, n_labels=2, max_len=8, parts=2),
                                tiny_config(epochs=1, max_len=8), tmp_path / "short")
     assert library.n_skills == 4 and library.stats["pretrain"]["segments_per_skill"][3] == 0
+
+
+def test_labels_until_reward_moves_each_boundary_to_the_reward():
+    # the expert works on subtask 5 until step 5, but the env rewards it at step 3: steps 4-5 go to subtask 6,
+    # whose reward comes at step 8; the tail after the last reward keeps its labels
+    labels = np.array([5, 5, 5, 5, 5, 5, 6, 6, 6, 6, 2, 2])
+    rewarded = np.zeros(12, dtype=bool)
+    rewarded[[3, 8]] = True
+    assert labels_until_reward(labels, rewarded).tolist() == [5, 5, 5, 5, 6, 6, 6, 6, 6, 6, 2, 2]
+    assert labels_until_reward(labels, np.zeros(12, dtype=bool)).tolist() == labels.tolist()
+    with pytest.raises(ValueError, match="one length"):
+        labels_until_reward(labels, rewarded[:5])

@@ -59,3 +59,7 @@ variants:
   # closed-loop skills on the subtask skills (item 15's lever 2): the decoder sees the state without the joint
   # velocities (the copycat test's decoder), so a skill can correct from postures its open-loop code never saw
   extract_cl_subtasks_parts3_no_qvel_12k: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  # the same with the labels cut at the rewards (skills_from: rewards): the expert's steps after a reward (putting
+  # the object down, backing off) start the next subtask's skill, so the burner's skills start where RL's kettle
+  # reward leaves the arm, not 22 steps later where the expert begins the burner (closed_loop_subtasks_2026-12-22)
+  extract_cl_rewards_parts3_no_qvel_12k: {base: extract_cl, skills_from: rewards, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}

@@ -75,22 +75,29 @@ def extraction_key(dataset_path: Path, config: dict[str, Any], method: str = "ex
 
 
 def _labelled_skills(section: dict[str, Any]) -> dict[str, Any]:
-    """``skills_from: subtasks`` (the only source: the scripted data's per-step subtask labels), ``parts`` skills per
-    subtask of the pretraining's ``max_len`` steps each (:mod:`sb3_extract.offline.labelled`)."""
+    """``skills_from: subtasks`` (the scripted data's per-step subtask labels: the subtask the expert works on) or
+    ``rewards`` (the same labels with every boundary moved to the subtask's reward, so the steps after a reward belong
+    to the next subtask), ``parts`` skills per subtask of the pretraining's ``max_len`` steps each
+    (:mod:`sb3_extract.offline.labelled`)."""
     source, parts = section["skills_from"], int(section.get("parts", 1))
-    if source != "subtasks":
-        raise ValueError(f"skills_from: {source!r} is not known: 'subtasks' (the data's subtask labels) is")
+    if source not in ("subtasks", "rewards"):
+        raise ValueError(f"skills_from: {source!r} is not known: 'subtasks' (the data's subtask labels) or 'rewards' "
+                         "(those labels cut at the rewards) are")
     return {"skills_from": source, "parts": parts, "max_len": int(section.get("pretrain", {}).get("max_len", 30))}
 
 
 def _subtask_extraction(dataset_path: Path, section: dict[str, Any]) -> Any:
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
-    from sb3_extract.offline.labelled import extraction_from_labels
+    from sb3_extract.offline.labelled import extraction_from_labels, labels_until_reward
 
     spec = _labelled_skills(section)
-    labels = [np.asarray(episode.infos["subtask"])[: len(episode.actions)].astype(np.int64)
-              for episode in load_kitchen_dataset(dataset_path).iterate_episodes()]
+    labels = []
+    for episode in load_kitchen_dataset(dataset_path).iterate_episodes():
+        steps = np.asarray(episode.infos["subtask"])[: len(episode.actions)].astype(np.int64)
+        if spec["skills_from"] == "rewards":
+            steps = labels_until_reward(steps, np.asarray(episode.rewards) > 0)
+        labels.append(steps)
     return extraction_from_labels(labels, len(ALL_SUBTASKS), max_len=spec["max_len"], parts=spec["parts"])
 
 

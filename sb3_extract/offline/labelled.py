@@ -16,6 +16,11 @@ segment of skill ``k`` becomes skill
 for ``P = parts``, so a decoder no longer has to tell the first window of a skill from its third by its argument
 alone, and the policy picks "the burner's approach" and "its knob turn" as two skills. ``parts = 1`` leaves the
 segments as they are. The last part holds every later window (``start + (P - 1) * max_len`` to the segment's end).
+
+A scripted expert's labels name the subtask it is working on, so the steps after a subtask's reward (putting the
+object down, backing off) still carry that subtask's label, while an RL agent's next skill starts at the reward.
+:func:`labels_until_reward` moves every boundary to the reward: step ``t`` belongs to the next subtask rewarded at or
+after ``t``, so a skill of the next subtask starts where the env says the last one is done.
 """
 
 from __future__ import annotations
@@ -26,7 +31,27 @@ import numpy as np
 
 from sb3_extract.offline.cluster import ClusterConfig, ExtractionResult, Segment, _length_histograms, segment
 
-__all__ = ["extraction_from_labels", "split_into_parts"]
+__all__ = ["extraction_from_labels", "labels_until_reward", "split_into_parts"]
+
+
+def labels_until_reward(labels: np.ndarray, rewarded: np.ndarray) -> np.ndarray:
+    """Per-step labels whose boundaries are the reward steps: step ``t`` takes the label at the first rewarded step
+    ``r >= t`` (the subtask done next); steps after the last reward keep their own labels.
+
+    :param labels: ``(T,)`` integer labels of one episode (the subtask being worked on at each step)
+    :param rewarded: ``(T,)`` booleans, ``True`` at the steps whose transition completes a subtask
+    :return: ``(T,)`` relabelled copy
+    """
+    labels, rewarded = np.asarray(labels), np.asarray(rewarded, dtype=bool)
+    if labels.shape != rewarded.shape or labels.ndim != 1:
+        raise ValueError(f"labels and rewarded must be 1-d arrays of one length, got {labels.shape} and "
+                         f"{rewarded.shape}")
+    out = labels.copy()
+    start = 0
+    for step in np.flatnonzero(rewarded):
+        out[start : step + 1] = labels[step]
+        start = step + 1
+    return out
 
 
 def split_into_parts(segments: Sequence[Segment], max_len: int, parts: int) -> list[Segment]:
