@@ -266,7 +266,8 @@ def _record(results: dict[str, Any], name: str, per_start: list[float], closest:
     """Store one probe's rates under ``results[name]`` and print them."""
     results[name] = {"rate": float(np.mean(per_start)), "starts_with_a_hit": int(sum(r > 0 for r in per_start)),
                      "per_start": per_start, "median_closest_distance": float(np.median(closest))}
-    print(f"{name}: next subtask{'s' if len(tasks) > 1 else ''} ({', '.join(tasks)}) rewarded in {results[name]['rate']:.3f} of {trials} x {len(per_start)} "
+    named = f"next subtask{'s' if len(tasks) > 1 else ''} ({', '.join(tasks)})"
+    print(f"{name}: {named} rewarded in {results[name]['rate']:.3f} of {trials} x {len(per_start)} "
           f"tries; from {results[name]['starts_with_a_hit']} of {len(per_start)} starts; closest to its goal "
           f"{results[name]['median_closest_distance']:.3f} (median)", flush=True)
 
