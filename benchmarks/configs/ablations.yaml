@@ -63,3 +63,6 @@ variants:
   # the object down, backing off) start the next subtask's skill, so the burner's skills start where RL's kettle
   # reward leaves the arm, not 22 steps later where the expert begins the burner (closed_loop_subtasks_2026-12-22)
   extract_cl_rewards_parts3_no_qvel_12k: {base: extract_cl, skills_from: rewards, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  # RL on the closed-loop subtask skills with alpha_d 0.1 collapses onto one skill of prior 0.006 (flat Q ~1.5, return
+  # 0 from 110k): alpha_d 0.5 as extract_subtasks_parts3_alpha_d_05, on the reward-cut library above
+  extract_cl_rewards_parts3_no_qvel_12k_alpha_d_05: {base: extract_cl, skills_from: rewards, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.5}}
