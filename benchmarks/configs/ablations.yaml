@@ -66,3 +66,5 @@ variants:
   # RL on the closed-loop subtask skills with alpha_d 0.1 collapses onto one skill of prior 0.006 (flat Q ~1.5, return
   # 0 from 110k): alpha_d 0.5 as extract_subtasks_parts3_alpha_d_05, on the reward-cut library above
   extract_cl_rewards_parts3_no_qvel_12k_alpha_d_05: {base: extract_cl, skills_from: rewards, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.5}}
+  # the collapse's lever on the subtask-label library itself (same library as extract_cl_subtasks_parts3_no_qvel_12k)
+  extract_cl_subtasks_parts3_no_qvel_12k_alpha_d_05: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.5}}
