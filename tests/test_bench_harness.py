@@ -488,6 +488,7 @@ def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path)
                         "  sub2: {base: extract, skills_from: subtasks, parts: 2}\n"
                         "  sub3: {base: extract, skills_from: subtasks, parts: 3}\n"
                         "  rew2: {base: extract, skills_from: rewards, parts: 2}\n"
+                        "  fin2: {base: extract, skills_from: finishes, parts: 2}\n"
                         "  bad: {base: extract, skills_from: words}\n")
     config = load_config(variants)
     keys = {m: extraction_key(path, config, m) for m in ("extract", "sub2", "sub3", "rew2")}
@@ -519,6 +520,12 @@ def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path)
     assert first_reward + 1 in {s.end for s in by_reward.segments}
     after = next(s for s in by_reward.segments if s.start == first_reward + 1)
     assert after.skill // 2 != subtask[first_reward] and after.skill % 2 == 0  # the next subtask's first part
+    # as "finish" skills: the same steps get label 7 + the rewarded subtask (7 subtasks), the next subtask's start keeps
+    finishes = load_extraction(prepare_extraction(tmp_path / "cache", longer, config, "fin2"))[0]
+    next_label = first_reward + 1 + int(np.argmax(subtask[first_reward + 1 :] != subtask[first_reward]))
+    skill_at = {t: seg.skill for seg in finishes.segments for t in range(seg.start, seg.end)}
+    assert {skill_at[t] // 2 for t in range(first_reward + 1, next_label)} == {7 + subtask[first_reward]}
+    assert skill_at[next_label] // 2 == subtask[next_label]  # the expert's next subtask keeps its own skills
     with pytest.raises(ValueError, match="'subtasks'"):
         extraction_key(path, config, "bad")
 

@@ -8,7 +8,12 @@ from _offline_data import make_dataset, tiny_config
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.cluster import Segment
 from sb3_extract.offline.extraction_io import load_extraction, save_extraction
-from sb3_extract.offline.labelled import extraction_from_labels, labels_until_reward, split_into_parts
+from sb3_extract.offline.labelled import (
+    extraction_from_labels,
+    finish_labels,
+    labels_until_reward,
+    split_into_parts,
+)
 from sb3_extract.offline.pretrain import pretrain_library
 
 
@@ -86,3 +91,13 @@ def test_labels_until_reward_moves_each_boundary_to_the_reward():
     assert labels_until_reward(labels, np.zeros(12, dtype=bool)).tolist() == labels.tolist()
     with pytest.raises(ValueError, match="one length"):
         labels_until_reward(labels, rewarded[:5])
+
+
+def test_finish_labels_give_the_steps_after_a_reward_their_own_label():
+    labels = np.array([5, 5, 5, 5, 5, 5, 6, 6, 6, 6, 2, 2])
+    rewarded = np.zeros(12, dtype=bool)
+    rewarded[[3, 8]] = True
+    # steps 4-5 finish subtask 5 (label 7 + 5), step 9 finishes subtask 6; the next subtask's own steps keep theirs
+    assert finish_labels(labels, rewarded, n_labels=7).tolist() == [5, 5, 5, 5, 12, 12, 6, 6, 6, 13, 2, 2]
+    with pytest.raises(ValueError, match="one length"):
+        finish_labels(labels, rewarded[:5], n_labels=7)

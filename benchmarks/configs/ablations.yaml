@@ -68,3 +68,6 @@ variants:
   extract_cl_rewards_parts3_no_qvel_12k_alpha_d_05: {base: extract_cl, skills_from: rewards, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.5}}
   # the collapse's lever on the subtask-label library itself (same library as extract_cl_subtasks_parts3_no_qvel_12k)
   extract_cl_subtasks_parts3_no_qvel_12k_alpha_d_05: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.5}}
+  # the steps after each reward as skills of their own ("finish k", skills_from: finishes): the motions the next
+  # subtask needs and nothing rewards (closed_loop_subtasks_2026-12-22, section 6); 6k steps to fit one session
+  extract_cl_finishes_parts3_no_qvel_6k: {base: extract_cl, skills_from: finishes, parts: 3, pretrain: {max_steps: 6000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}

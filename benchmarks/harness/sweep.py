@@ -77,19 +77,21 @@ def extraction_key(dataset_path: Path, config: dict[str, Any], method: str = "ex
 def _labelled_skills(section: dict[str, Any]) -> dict[str, Any]:
     """``skills_from: subtasks`` (the scripted data's per-step subtask labels: the subtask the expert works on) or
     ``rewards`` (the same labels with every boundary moved to the subtask's reward, so the steps after a reward belong
-    to the next subtask), ``parts`` skills per subtask of the pretraining's ``max_len`` steps each
+    to the next subtask) or ``finishes`` (the steps after each reward that still carry its label get a "finish"
+    skill of their own per subtask), ``parts`` skills per label of the pretraining's ``max_len`` steps each
     (:mod:`sb3_extract.offline.labelled`)."""
     source, parts = section["skills_from"], int(section.get("parts", 1))
-    if source not in ("subtasks", "rewards"):
-        raise ValueError(f"skills_from: {source!r} is not known: 'subtasks' (the data's subtask labels) or 'rewards' "
-                         "(those labels cut at the rewards) are")
+    if source not in ("subtasks", "rewards", "finishes"):
+        raise ValueError(f"skills_from: {source!r} is not known: 'subtasks' (the data's subtask labels), 'rewards' "
+                         "(those labels cut at the rewards) or 'finishes' (the steps after a reward as skills of "
+                         "their own) are")
     return {"skills_from": source, "parts": parts, "max_len": int(section.get("pretrain", {}).get("max_len", 30))}
 
 
 def _subtask_extraction(dataset_path: Path, section: dict[str, Any]) -> Any:
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
-    from sb3_extract.offline.labelled import extraction_from_labels, labels_until_reward
+    from sb3_extract.offline.labelled import extraction_from_labels, finish_labels, labels_until_reward
 
     spec = _labelled_skills(section)
     labels = []
@@ -97,8 +99,11 @@ def _subtask_extraction(dataset_path: Path, section: dict[str, Any]) -> Any:
         steps = np.asarray(episode.infos["subtask"])[: len(episode.actions)].astype(np.int64)
         if spec["skills_from"] == "rewards":
             steps = labels_until_reward(steps, np.asarray(episode.rewards) > 0)
+        elif spec["skills_from"] == "finishes":
+            steps = finish_labels(steps, np.asarray(episode.rewards) > 0, len(ALL_SUBTASKS))
         labels.append(steps)
-    return extraction_from_labels(labels, len(ALL_SUBTASKS), max_len=spec["max_len"], parts=spec["parts"])
+    n_labels = len(ALL_SUBTASKS) * (2 if spec["skills_from"] == "finishes" else 1)
+    return extraction_from_labels(labels, n_labels, max_len=spec["max_len"], parts=spec["parts"])
 
 
 def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "extract") -> Path:

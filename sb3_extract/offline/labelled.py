@@ -21,6 +21,8 @@ A scripted expert's labels name the subtask it is working on, so the steps after
 object down, backing off) still carry that subtask's label, while an RL agent's next skill starts at the reward.
 :func:`labels_until_reward` moves every boundary to the reward: step ``t`` belongs to the next subtask rewarded at or
 after ``t``, so a skill of the next subtask starts where the env says the last one is done.
+:func:`finish_labels` gives those steps skills of their own instead: label ``n + k`` ("finish ``k``") for the steps
+after subtask ``k``'s reward that still carry ``k``'s label.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import numpy as np
 
 from sb3_extract.offline.cluster import ClusterConfig, ExtractionResult, Segment, _length_histograms, segment
 
-__all__ = ["extraction_from_labels", "labels_until_reward", "split_into_parts"]
+__all__ = ["extraction_from_labels", "finish_labels", "labels_until_reward", "split_into_parts"]
 
 
 def labels_until_reward(labels: np.ndarray, rewarded: np.ndarray) -> np.ndarray:
@@ -51,6 +53,28 @@ def labels_until_reward(labels: np.ndarray, rewarded: np.ndarray) -> np.ndarray:
     for step in np.flatnonzero(rewarded):
         out[start : step + 1] = labels[step]
         start = step + 1
+    return out
+
+
+def finish_labels(labels: np.ndarray, rewarded: np.ndarray, n_labels: int) -> np.ndarray:
+    """Per-step labels where the steps after each reward that still carry the rewarded step's label ``k`` (the expert
+    finishing its subtask: putting an object down, backing off) become label ``n_labels + k``.
+
+    :param labels: ``(T,)`` integer labels in ``[0, n_labels)`` of one episode
+    :param rewarded: ``(T,)`` booleans, ``True`` at the steps whose transition completes a subtask
+    :param n_labels: the number of labels (the result has ``2 * n_labels``)
+    :return: ``(T,)`` relabelled copy
+    """
+    labels, rewarded = np.asarray(labels), np.asarray(rewarded, dtype=bool)
+    if labels.shape != rewarded.shape or labels.ndim != 1:
+        raise ValueError(f"labels and rewarded must be 1-d arrays of one length, got {labels.shape} and "
+                         f"{rewarded.shape}")
+    out = labels.copy()
+    for step in np.flatnonzero(rewarded):
+        t = step + 1
+        while t < len(labels) and labels[t] == labels[step] and not rewarded[t]:
+            out[t] = n_labels + labels[step]
+            t += 1
     return out
 
 

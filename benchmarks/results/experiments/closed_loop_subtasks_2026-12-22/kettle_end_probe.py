@@ -11,7 +11,8 @@ bottom burner, the third subtask:
   the kettle is rewarded; the decision boundary there.
 
 From each, the priors run ``--decisions`` skills (sampled and mean z, ``--trials`` each) and the burner's rate is
-counted; ``+ kettle's last part`` forces the kettle's third skill part first (``--kettle-last-skill``), to test whether
+counted, and the scripted expert's burner plan alone is run from the same states (can the burner be done from
+there at all?); ``+ kettle's last part`` forces the kettle's third skill part first (``--kettle-last-skill``), to test whether
 the kettle's end (release and retreat) is what the burner needs. The arm's distance (joints 0-6, rad, L2) to the
 retreated expert's and the kettle's position error tell how the states differ.
 
@@ -139,6 +140,11 @@ def main(argv: list[str] | None = None) -> int:
             row: dict[str, Any] = {"states": len(states), "steps_used": [s.used for s, _ in states],
                                    **{key: float(np.mean([d[key] for d in shape])) for key in shape[0]}} if states \
                 else {"states": 0}
+            # the scripted expert's burner plan alone from the same states: can the burner be done from there at all?
+            hits = [stage_probe.expert_probe(env.unwrapped, start.state, ["bottom burner"], args.seed + 1000 * s + t,
+                                             max(280 - start.used, 1))[0]
+                    for s, (start, _) in enumerate(states) for t in range(args.trials)]
+            row["expert's burner plan"] = float(np.mean(hits)) if hits else float("nan")
             for name, act in probes.items():
                 hits = [stage_probe.run_probe(env, start.state, args.seed + 1000 * s + t, act, args.decisions,
                                               max(280 - start.used, 1), start.last_action)[0]
