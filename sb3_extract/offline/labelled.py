@@ -36,6 +36,15 @@ from sb3_extract.offline.cluster import ClusterConfig, ExtractionResult, Segment
 __all__ = ["extraction_from_labels", "finish_labels", "labels_until_reward", "split_into_parts"]
 
 
+def _episode_arrays(labels: np.ndarray, rewarded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One episode's labels and reward flags as arrays, checked to be 1-d and of one length."""
+    labels, rewarded = np.asarray(labels), np.asarray(rewarded, dtype=bool)
+    if labels.shape != rewarded.shape or labels.ndim != 1:
+        raise ValueError(f"labels and rewarded must be 1-d arrays of one length, got {labels.shape} and "
+                         f"{rewarded.shape}")
+    return labels, rewarded
+
+
 def labels_until_reward(labels: np.ndarray, rewarded: np.ndarray) -> np.ndarray:
     """Per-step labels whose boundaries are the reward steps: step ``t`` takes the label at the first rewarded step
     ``r >= t`` (the subtask done next); steps after the last reward keep their own labels.
@@ -44,10 +53,7 @@ def labels_until_reward(labels: np.ndarray, rewarded: np.ndarray) -> np.ndarray:
     :param rewarded: ``(T,)`` booleans, ``True`` at the steps whose transition completes a subtask
     :return: ``(T,)`` relabelled copy
     """
-    labels, rewarded = np.asarray(labels), np.asarray(rewarded, dtype=bool)
-    if labels.shape != rewarded.shape or labels.ndim != 1:
-        raise ValueError(f"labels and rewarded must be 1-d arrays of one length, got {labels.shape} and "
-                         f"{rewarded.shape}")
+    labels, rewarded = _episode_arrays(labels, rewarded)
     out = labels.copy()
     start = 0
     for step in np.flatnonzero(rewarded):
@@ -65,10 +71,7 @@ def finish_labels(labels: np.ndarray, rewarded: np.ndarray, n_labels: int) -> np
     :param n_labels: the number of labels (the result has ``2 * n_labels``)
     :return: ``(T,)`` relabelled copy
     """
-    labels, rewarded = np.asarray(labels), np.asarray(rewarded, dtype=bool)
-    if labels.shape != rewarded.shape or labels.ndim != 1:
-        raise ValueError(f"labels and rewarded must be 1-d arrays of one length, got {labels.shape} and "
-                         f"{rewarded.shape}")
+    labels, rewarded = _episode_arrays(labels, rewarded)
     out = labels.copy()
     for step in np.flatnonzero(rewarded):
         t = step + 1
