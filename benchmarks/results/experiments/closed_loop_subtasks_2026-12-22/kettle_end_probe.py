@@ -7,6 +7,7 @@ bottom burner, the third subtask:
 - ``expert, retreated``: where the expert begins the burner (its kettle plan done, the retreat included; what
   ``stage_probe.py --stage 2`` starts from);
 - ``expert, at the reward``: the first env step at which the kettle is rewarded (the expert still at the kettle);
+- ``expert, let go``: where the expert has put the kettle down and opened the fingers (its retreat begins);
 - ``skills' kettle``: from where the expert begins the kettle, the library's priors (argument-prior mean) run until
   the kettle is rewarded; the decision boundary there.
 
@@ -37,8 +38,9 @@ import stage_probe  # noqa: E402
 from stage_probe import Start  # noqa: E402
 
 
-def expert_kettle_states(starts: int, seed: int) -> list[tuple[Start, Start, Start]]:
-    """Per episode: (kettle begun, kettle rewarded, burner begun) states of the expert on the target order."""
+def expert_kettle_states(starts: int, seed: int) -> list[tuple[Start, Start, Start, Start]]:
+    """Per episode: (kettle begun, kettle rewarded, kettle let go, burner begun) states of the expert on the target
+    order ("let go": the kettle's plan has put it down and opened the fingers, and begins its retreat)."""
     from sb3_extract.envs.experts import KitchenExpert
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
 
@@ -49,14 +51,16 @@ def expert_kettle_states(starts: int, seed: int) -> list[tuple[Start, Start, Sta
             env.reset(seed=seed + episode)
             expert = KitchenExpert(env, TARGET_TASKS, rng=np.random.default_rng(seed + episode))
             action = np.zeros(env.action_space.shape, dtype=np.float32)
-            begun = rewarded = None
+            begun = rewarded = let_go = None
             for used in range(400):
                 if begun is None and expert.current_task == "kettle" and env.tasks_completed == 1:
                     begun = Start(env.get_sim_state(), used, action)
                 if rewarded is None and env.tasks_completed == 2:
                     rewarded = Start(env.get_sim_state(), used, action)
+                if let_go is None and expert.current_task == "kettle" and expert.current_phase == "retreat":
+                    let_go = Start(env.get_sim_state(), used, action)
                 if expert.current_task == "bottom burner" and env.tasks_completed == 2:
-                    out.append((begun, rewarded, Start(env.get_sim_state(), used, action)))
+                    out.append((begun, rewarded, let_go, Start(env.get_sim_state(), used, action)))
                     break
                 action = np.asarray(expert.act(), dtype=np.float32)
                 env.step(action)
@@ -118,10 +122,12 @@ def main(argv: list[str] | None = None) -> int:
     priors = stage_probe.prior_policy(env, library)
     episodes = expert_kettle_states(args.starts, args.seed)
     kinds: dict[str, list[tuple[Start, np.ndarray]]] = {"expert, retreated": [], "expert, at the reward": [],
-                                                         "skills' kettle": []}
-    for e, (begun, rewarded, retreated) in enumerate(episodes):
+                                                         "expert, let go": [], "skills' kettle": []}
+    for e, (begun, rewarded, let_go, retreated) in enumerate(episodes):
         kinds["expert, retreated"].append((retreated, retreated.state))
         kinds["expert, at the reward"].append((rewarded, retreated.state))
+        if let_go is not None:
+            kinds["expert, let go"].append((let_go, retreated.state))
         for t in range(args.trials):  # the first of the priors' runs that does the kettle
             own = skills_kettle_state(env, priors, begun, args.seed + 100 * e + t)
             if own is not None:
