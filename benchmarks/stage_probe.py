@@ -41,6 +41,7 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -60,28 +61,45 @@ class Start(NamedTuple):
     last_action: np.ndarray
 
 
-def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> list[Start]:
-    """Where the scripted expert, on the target order from the env's fixed start, has done the first ``stage``
-    subtasks and begins the next (episodes that do not get there within ``max_steps`` are skipped)."""
+def expert_marks(marks: dict[str, Callable[[Any, Any], bool]], starts: int, seed: int,
+                 max_steps: int = 280) -> list[dict[str, Start]]:
+    """The scripted expert on the target order from the env's fixed start (episode ``e`` seeded ``seed + e``): per
+    episode, the first state at which each ``marks[name](env, expert)`` holds, checked before every step (episodes
+    where some mark is not met within ``max_steps`` are skipped)."""
     from sb3_extract.envs.experts import KitchenExpert
     from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
 
     env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
-    states = []
+    found_all = []
     try:
         for episode in range(starts):
             env.reset(seed=seed + episode)
             expert = KitchenExpert(env, TARGET_TASKS, rng=np.random.default_rng(seed + episode))
             action = np.zeros(env.action_space.shape, dtype=np.float32)
+            found: dict[str, Start] = {}
             for used in range(max_steps):
-                if expert.current_task == TARGET_TASKS[stage] and env.tasks_completed == stage:
-                    states.append(Start(env.get_sim_state(), used, action))
+                for name, met in marks.items():
+                    if name not in found and met(env, expert):
+                        found[name] = Start(env.get_sim_state(), used, action)
+                if len(found) == len(marks):
+                    found_all.append(found)
                     break
                 action = np.asarray(expert.act(), dtype=np.float32)
                 env.step(action)
     finally:
         env.close()
-    return states
+    return found_all
+
+
+def expert_starts(stage: int, starts: int, seed: int, max_steps: int = 280) -> list[Start]:
+    """Where the scripted expert, on the target order from the env's fixed start, has done the first ``stage``
+    subtasks and begins the next (episodes that do not get there within ``max_steps`` are skipped)."""
+    from sb3_extract.envs.kitchen import TARGET_TASKS
+
+    def begins(env: Any, expert: Any) -> bool:
+        return expert.current_task == TARGET_TASKS[stage] and env.tasks_completed == stage
+
+    return [found["start"] for found in expert_marks({"start": begins}, starts, seed, max_steps)]
 
 
 def model_starts(model: Any, env: Any, stage: int, starts: int, seed: int, max_steps: int = 280) -> list[Start]:

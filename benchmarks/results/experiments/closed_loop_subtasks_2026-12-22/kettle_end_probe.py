@@ -41,32 +41,13 @@ from stage_probe import Start  # noqa: E402
 def expert_kettle_states(starts: int, seed: int) -> list[tuple[Start, Start, Start, Start]]:
     """Per episode: (kettle begun, kettle rewarded, kettle let go, burner begun) states of the expert on the target
     order ("let go": the kettle's plan has put it down and opened the fingers, and begins its retreat)."""
-    from sb3_extract.envs.experts import KitchenExpert
-    from sb3_extract.envs.kitchen import TARGET_TASKS, KitchenTaskEnv
-
-    env = KitchenTaskEnv(tasks=TARGET_TASKS, max_episode_steps=None)
-    out = []
-    try:
-        for episode in range(starts):
-            env.reset(seed=seed + episode)
-            expert = KitchenExpert(env, TARGET_TASKS, rng=np.random.default_rng(seed + episode))
-            action = np.zeros(env.action_space.shape, dtype=np.float32)
-            begun = rewarded = let_go = None
-            for used in range(400):
-                if begun is None and expert.current_task == "kettle" and env.tasks_completed == 1:
-                    begun = Start(env.get_sim_state(), used, action)
-                if rewarded is None and env.tasks_completed == 2:
-                    rewarded = Start(env.get_sim_state(), used, action)
-                if let_go is None and expert.current_task == "kettle" and expert.current_phase == "retreat":
-                    let_go = Start(env.get_sim_state(), used, action)
-                if expert.current_task == "bottom burner" and env.tasks_completed == 2:
-                    out.append((begun, rewarded, let_go, Start(env.get_sim_state(), used, action)))
-                    break
-                action = np.asarray(expert.act(), dtype=np.float32)
-                env.step(action)
-    finally:
-        env.close()
-    return out
+    marks = {
+        "begun": lambda env, expert: expert.current_task == "kettle" and env.tasks_completed == 1,
+        "rewarded": lambda env, expert: env.tasks_completed == 2,
+        "let go": lambda env, expert: expert.current_task == "kettle" and expert.current_phase == "retreat",
+        "retreated": lambda env, expert: expert.current_task == "bottom burner" and env.tasks_completed == 2,
+    }
+    return [tuple(found[name] for name in marks) for found in stage_probe.expert_marks(marks, starts, seed, 400)]
 
 
 def skills_kettle_state(env: Any, priors: Any, start: Start, seed: int, decisions: int = 8) -> Start | None:
@@ -126,8 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     for e, (begun, rewarded, let_go, retreated) in enumerate(episodes):
         kinds["expert, retreated"].append((retreated, retreated.state))
         kinds["expert, at the reward"].append((rewarded, retreated.state))
-        if let_go is not None:
-            kinds["expert, let go"].append((let_go, retreated.state))
+        kinds["expert, let go"].append((let_go, retreated.state))
         for t in range(args.trials):  # the first of the priors' runs that does the kettle
             own = skills_kettle_state(env, priors, begun, args.seed + 100 * e + t)
             if own is not None:
