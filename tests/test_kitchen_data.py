@@ -131,6 +131,7 @@ def test_generator_config_names_the_settings():
     assert config["generator_version"] >= 2 and len(config["source"]) == 12 and not config["keep_failures"]
     assert generator_config(keep_failures=True) != config and generator_config(action_noise=0.0) != config
     assert config["retreat_turn"] == 0.0 and generator_config(retreat_turn=0.4) != config
+    assert config["short_retreats"] == 0.0 and generator_config(short_retreats=0.5) != config
 
 
 def test_default_path_follows_the_environment(monkeypatch, tmp_path):
@@ -147,4 +148,14 @@ def test_turned_retreats_are_recorded_with_the_data(tmp_path):
     assert "turned up to 0.3 rad" in load_kitchen_dataset(path).storage.metadata["description"]
     with pytest.raises(ValueError, match="retreat_turn"):
         generate_kitchen_dataset(tmp_path / "bad", episodes=1, workers=1, retreat_turn=-0.1)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_short_retreats_are_recorded_with_the_data(tmp_path):
+    path = generate_kitchen_dataset(tmp_path / "cut", episodes=1, seed=3, workers=1, max_steps=30, short_retreats=0.5)
+    record = json.loads((path / "generation.json").read_text())
+    assert record["short_retreats"] == 0.5
+    assert "50% of subtasks ending without the retreat" in load_kitchen_dataset(path).storage.metadata["description"]
+    with pytest.raises(ValueError, match="short_retreats"):
+        generate_kitchen_dataset(tmp_path / "bad", episodes=1, workers=1, short_retreats=1.5)
     assert not (tmp_path / "bad").exists()

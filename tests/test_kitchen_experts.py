@@ -180,3 +180,55 @@ def test_retreat_turn_zero_draws_the_plans_of_before():
     assert np.all(np.abs(on.retreat_turn) <= 0.3) and np.any(on.retreat_turn != 0)
     with pytest.raises(ValueError, match="retreat_turn"):
         PlanParams.sample(np.random.default_rng(0), retreat_turn=-1.0)
+
+
+def _kettle_left_at_its_handle():
+    # the kettle done by an expert that never retreats: the hand ends at the put-down kettle's handle, fingers open
+    env = KitchenTaskEnv(tasks=("kettle", "bottom burner"), max_episode_steps=None)
+    env.reset(seed=2)
+    expert = KitchenExpert(env, ("kettle",), rng=np.random.default_rng(2), short_retreats=1.0)
+    phases = set()
+    for _ in range(250):
+        env.step(expert.act())
+        phases.add(expert.current_phase)
+        if expert.finished:
+            break
+    assert expert.finished and env.tasks_completed == 1
+    assert "release" in phases and "retreat" not in phases
+    return env, expert
+
+
+def test_a_plan_begun_beside_a_handle_backs_off_first():
+    from sb3_extract.envs.experts.plans import CLEAR_RADIUS, PlanParams, make_plan
+
+    env, expert = _kettle_left_at_its_handle()
+    site = expert.controller.site_id
+    assert np.linalg.norm(env.data.site_xpos[site] - env.data.site("kettle_site").xpos) < CLEAR_RADIUS
+    kettle = env.data.body("kettle").xpos.copy()
+    names = [wp.name for wp in make_plan("bottom burner", env.model, env.data, PlanParams(), site)]
+    assert names[0] == "clear" and "retreat" in names
+    # cleared first, the burner's joint-space unwind does not sweep the kettle off its burner (measured without the
+    # clear: 0.35 m on average, and the knob turned in 0.44 of tries)
+    burner = KitchenExpert(env, ("bottom burner",), rng=np.random.default_rng(3), retries=0)
+    for _ in range(150):
+        env.step(burner.act())
+        if burner.finished:
+            break
+    assert env.tasks_completed == 2
+    assert np.linalg.norm(env.data.body("kettle").xpos - kettle) < 0.02
+    # from the env's start (and after any full retreat) no handle is that close: the plans are as before
+    env.reset(seed=2)
+    assert make_plan("bottom burner", env.model, env.data, PlanParams(), site)[0].name != "clear"
+
+
+def test_short_retreats_are_a_probability_drawn_only_when_on():
+    env = KitchenTaskEnv(tasks=("microwave",), max_episode_steps=None)
+    env.reset(seed=0)
+    off = KitchenExpert(env, ("microwave",), rng=np.random.default_rng(5))
+    off.act()
+    plain = KitchenExpert(env, ("microwave",), rng=np.random.default_rng(5), short_retreats=0.0)
+    plain.act()
+    assert off.rng.random() == plain.rng.random() and off._plan[-1].name == "retreat"
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="short_retreats"):
+            KitchenExpert(env, ("microwave",), short_retreats=bad)

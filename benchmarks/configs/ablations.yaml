@@ -71,3 +71,7 @@ variants:
   # the steps after each reward as skills of their own ("finish k", skills_from: finishes): the motions the next
   # subtask needs and nothing rewards (closed_loop_subtasks_2026-12-22, section 6); 6k steps to fit one session
   extract_cl_finishes_parts3_no_qvel_6k: {base: extract_cl, skills_from: finishes, parts: 3, pretrain: {max_steps: 6000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  # the subtask skills pretrained 36k steps (the authors' budget is ~50-60k): both continue their shorter runs'
+  # checkpoints (max_steps is not part of a checkpoint's fingerprint), for [closed-loop]'s replay at equal budgets
+  extract_cl_subtasks_parts3_no_qvel_36k: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 36000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  extract_subtasks_parts3_36k: {base: extract, skills_from: subtasks, parts: 3, pretrain: {max_steps: 36000}}

@@ -28,8 +28,8 @@ def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None
         return path
     spec = config["dataset"]
     # the generator's version and settings are in the key: a changed expert never reuses data made by an older one
-    retreat_turn = float(spec["retreat_turn"])
-    generator = kitchen_data.generator_config(max_steps=int(spec["max_steps"]), retreat_turn=retreat_turn)
+    expert = {"retreat_turn": float(spec["retreat_turn"]), "short_retreats": float(spec["short_retreats"])}
+    generator = kitchen_data.generator_config(max_steps=int(spec["max_steps"]), **expert)
     path = cache / f"dataset_e{spec['episodes']}_s{spec['seed']}_g{short_hash(generator)}"
     if path.exists():
         kitchen_data.load_kitchen_dataset(path)
@@ -37,7 +37,7 @@ def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None
     print(f"generating {spec['episodes']} scripted kitchen episodes into {path}", flush=True)
     kitchen_data.generate_kitchen_dataset(path, episodes=int(spec["episodes"]), seed=int(spec["seed"]),
                                           workers=int(spec["workers"]), max_steps=int(spec["max_steps"]),
-                                          retreat_turn=retreat_turn)
+                                          **expert)
     return path
 
 

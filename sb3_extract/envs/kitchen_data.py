@@ -152,6 +152,7 @@ def generator_config(
     variation: float = 1.0,
     keep_failures: bool = False,
     retreat_turn: float = 0.0,
+    short_retreats: float = 0.0,
 ) -> dict[str, Any]:
     """
     Everything besides the episode count and seed that decides the generated data: :data:`GENERATOR_VERSION`, a hash
@@ -167,6 +168,7 @@ def generator_config(
         "variation": float(variation),
         "keep_failures": bool(keep_failures),
         "retreat_turn": float(retreat_turn),
+        "short_retreats": float(short_retreats),
     }
 
 
@@ -216,6 +218,7 @@ def generate_episode(
     keep_failures: bool = False,
     draw: int = 0,
     retreat_turn: float = 0.0,
+    short_retreats: float = 0.0,
 ) -> dict[str, Any]:
     """
     Roll out the scripted expert for one episode.
@@ -231,6 +234,8 @@ def generate_episode(
     :param draw: which draw of the episode (clean data draws an incomplete episode again; 0: the first)
     :param retreat_turn: largest turn (rad) of the hand about each world axis as it backs off after each subtask
         (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
+    :param short_retreats: probability that a subtask ends without the expert's retreat, so that the next one starts
+        with the hand at the handle it has let go (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
     :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
         ``truncations``, ``infos``) plus ``seed``, ``order`` and ``wasted`` (steps of attempts that ended without
         their subtask done)
@@ -252,6 +257,7 @@ def generate_episode(
         action_noise=action_noise,
         retries=2 if keep_failures else 0,
         retreat_turn=retreat_turn,
+        short_retreats=short_retreats,
     )
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_info(env, expert.current_task, 0, len(order), 0)]
@@ -303,14 +309,8 @@ def generate_episode(
 def _episode_job(args: tuple) -> dict[str, Any]:
     # clean data: an episode that does not complete its order is drawn again (new start, plans and noise), up to
     # MAX_DRAWS times; if no draw completes, the first one is kept
-    index, seed, order, max_steps, action_noise, variation, keep_failures, retreat_turn = args
-    settings = dict(
-        max_steps=max_steps,
-        action_noise=action_noise,
-        variation=variation,
-        keep_failures=keep_failures,
-        retreat_turn=retreat_turn,
-    )
+    index, seed, order, settings = args
+    keep_failures = settings["keep_failures"]
     first = episode = generate_episode(index, seed, order, **settings)
     draws = 1
     while not keep_failures and not episode["terminations"].any() and draws < MAX_DRAWS:
@@ -354,6 +354,7 @@ def _create(
     action_noise: float,
     variation: float,
     retreat_turn: float = 0.0,
+    short_retreats: float = 0.0,
 ) -> None:
     minari.create_dataset_from_buffers(
         dataset_id=dataset_id,
@@ -366,7 +367,9 @@ def _create(
         description=(
             f"Scripted Franka Kitchen demonstrations: {episodes} episodes of 4 subtasks in {len(orders)} orders "
             f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}"
-            + (f", hand turned up to {retreat_turn} rad per axis after each subtask." if retreat_turn else ".")
+            + (f", hand turned up to {retreat_turn} rad per axis after each subtask" if retreat_turn else "")
+            + (f", {short_retreats:.0%} of subtasks ending without the retreat" if short_retreats else "")
+            + "."
         ),
         requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
     )
@@ -386,6 +389,7 @@ def generate_kitchen_dataset(
     progress: bool = False,
     keep_failures: bool = False,
     retreat_turn: float = 0.0,
+    short_retreats: float = 0.0,
 ) -> Path:
     """
     Generate the scripted kitchen dataset.
@@ -405,6 +409,8 @@ def generate_kitchen_dataset(
     :param keep_failures: keep failed attempts, retries and what follows them (see :func:`generate_episode`)
     :param retreat_turn: largest turn (rad) of the hand about each world axis as it backs off after each subtask, so
         that subtasks start from varied hand orientations (see :func:`generate_episode`; 0: off)
+    :param short_retreats: probability that a subtask ends without the retreat, so that subtasks also start with the
+        hand at the handle of the one before (see :func:`generate_episode`; 0: off)
     :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
     :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
     """
@@ -417,15 +423,16 @@ def generate_kitchen_dataset(
         raise ValueError(f"workers must be positive, got {workers}")
     if retreat_turn < 0:
         raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
+    if not 0.0 <= short_retreats <= 1.0:
+        raise ValueError(f"short_retreats is a probability, in [0, 1]; got {short_retreats}")
     check_orders(orders)
     register_envs()
     final, dataset_id = _resolve_target(out)
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} already exists: pass overwrite=True (--overwrite) or choose another path")
-    jobs = [
-        (i, seed, tuple(orders[i % len(orders)]), max_steps, action_noise, variation, keep_failures, retreat_turn)
-        for i in range(episodes)
-    ]
+    settings = dict(max_steps=max_steps, action_noise=action_noise, variation=variation, keep_failures=keep_failures,
+                    retreat_turn=retreat_turn, short_retreats=short_retreats)
+    jobs = [(i, seed, tuple(orders[i % len(orders)]), settings) for i in range(episodes)]
     start = time.time()
     from tqdm.auto import tqdm
 
@@ -470,7 +477,8 @@ def generate_kitchen_dataset(
         with warnings.catch_warnings():
             # Minari asks for an author e-mail; a generated local dataset has none
             warnings.filterwarnings("ignore", message=".*author_email.*")
-            _create(minari, dataset_id, buffers, episodes, orders, seed, action_noise, variation, retreat_turn)
+            _create(minari, dataset_id, buffers, episodes, orders, seed, action_noise, variation, retreat_turn,
+                    short_retreats)
         built = tmp_root / dataset_id
         for data_file in (built / "data").glob("*.hdf5"):
             compress_hdf5(data_file)
@@ -487,7 +495,8 @@ def generate_kitchen_dataset(
                     "first_draw_complete": None if keep_failures else float(np.mean([d == 1 for d in draws])),
                     "seed": seed,
                     "workers": workers,
-                    **generator_config(orders, max_steps, action_noise, variation, keep_failures, retreat_turn),
+                    **generator_config(orders, max_steps, action_noise, variation, keep_failures, retreat_turn,
+                                       short_retreats),
                     "seconds": elapsed,
                     "steps_per_second": steps / max(elapsed, 1e-9),
                 },
@@ -604,6 +613,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--retreat-turn", type=float, default=0.0, help="largest turn (rad) of the hand per world axis after each subtask"
     )
+    parser.add_argument(
+        "--short-retreats", type=float, default=0.0, help="probability that a subtask ends without the retreat"
+    )
     args = parser.parse_args(argv)
     generate_kitchen_dataset(
         args.out,
@@ -616,6 +628,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         verbose=True,
         keep_failures=args.keep_failures,
         retreat_turn=args.retreat_turn,
+        short_retreats=args.short_retreats,
     )
 
 

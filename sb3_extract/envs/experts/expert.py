@@ -67,6 +67,10 @@ class KitchenExpert:
     :param retreat_turn: largest turn (rad) of the hand about each world axis while it backs off after a subtask
         (:class:`~sb3_extract.envs.experts.plans.PlanParams`): the next subtask then starts from varied hand
         orientations (0: off, the plans as before)
+    :param short_retreats: probability that a subtask's plan ends without its retreat, the hand left at the handle it
+        has let go: the next plan then begins there and backs off first (``plans.CLEAR_RADIUS``), so the data shows
+        each subtask begun from where a controller that stops at the release leaves the arm (0: off, the plans and
+        random draws as before)
     :param smoothing: weight ``beta`` of the previous action in an exponential smoothing of the actions,
         ``a_t = (1 - beta) a_t^{ctrl} + beta a_{t-1}``: at contact speeds the controller's output oscillates from step
         to step, and the smoothing damps that (0: off). It lags the controller by about ``beta / (1 - beta)`` steps
@@ -82,6 +86,7 @@ class KitchenExpert:
         retries: int = 2,
         smoothing: float = ACTION_SMOOTHING,
         retreat_turn: float = 0.0,
+        short_retreats: float = 0.0,
     ) -> None:
         self.env = _kitchen_env(env)
         self.tasks = validate_tasks(tasks)
@@ -95,6 +100,9 @@ class KitchenExpert:
         if retreat_turn < 0:
             raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
         self.retreat_turn = float(retreat_turn)
+        if not 0.0 <= short_retreats <= 1.0:
+            raise ValueError(f"short_retreats is a probability, in [0, 1]; got {short_retreats}")
+        self.short_retreats = float(short_retreats)
         self.controller = CartesianController(
             self.env.model, self.env.data, joint_limits=self.env.kitchen.robot_env.robot_pos_bound[:7]
         )
@@ -126,6 +134,9 @@ class KitchenExpert:
         params = PlanParams.sample(self.rng, self.variation, retreat_turn=self.retreat_turn)
         model, data, site = self.env.model, self.env.data, self.controller.site_id
         self._plan = make_plan(task, model, data, params, site, rng=self.rng if self.variation > 0 else None)
+        # no draw when off: the random stream (and so the data) of the plans without it
+        if self.short_retreats > 0 and self._plan[-1].name == "retreat" and self.rng.random() < self.short_retreats:
+            self._plan = self._plan[:-1]
         self._phase = 0
         self._phase_steps = 0
         self._last_error = np.inf

@@ -505,6 +505,14 @@ PRE_POSTURES: dict[str, np.ndarray] = {
 WRIST_FLIP_THRESHOLD = 1.0
 #: posture gain while moving to a handle (``pre`` / ``approach``)
 APPROACH_POSTURE_GAIN = 0.3
+#: a plan that begins with the hand this close (m) to a handle first backs it off (``clear``, a retreat): its first
+#: move (the knobs' joint-space unwind, a straight line to the next stand-off) would otherwise sweep what the hand has
+#: just let go (from beside the put-down kettle, the burner plan moved the kettle 0.35 m on average and turned the
+#: knob in 0.44 of tries; cleared first, 0.97). The plans' own retreats end 12 cm or more from every handle, so only a
+#: cut retreat (``KitchenExpert(short_retreats=...)``) or a state left by another controller starts with it
+CLEAR_RADIUS = 0.08
+#: the handle sites of the seven subtasks' objects
+HANDLE_SITES = ("microhandle_site", "kettle_site", "knob2_site", "knob4_site", "light_site", "slide_site", "hinge_site2")
 
 
 def _with_posture(task: str, plan: list[Waypoint], data: Any) -> list[Waypoint]:
@@ -530,11 +538,21 @@ def _with_posture(task: str, plan: list[Waypoint], data: Any) -> list[Waypoint]:
     return plan
 
 
+def _cleared(plan: list[Waypoint], data: Any, p: PlanParams, ee_site: int) -> list[Waypoint]:
+    here = data.site_xpos[ee_site]
+    if min(float(np.linalg.norm(here - _site(data, site))) for site in HANDLE_SITES) >= CLEAR_RADIUS:
+        return plan
+    clear = _retreat(data, ee_site, STANDOFF, RETREAT_SPEED * p.speed_scale, lift=0.03)
+    clear.name = "clear"
+    return [clear, *plan]
+
+
 def make_plan(
     task: str, model: Any, data: Any, p: PlanParams, ee_site: int, rng: np.random.Generator | None = None
 ) -> list[Waypoint]:
     """
-    The waypoint plan of one subtask from the current simulator state.
+    The waypoint plan of one subtask from the current simulator state (led by a ``clear`` phase that backs the hand
+    off when it starts within :data:`CLEAR_RADIUS` of a handle).
 
     :param task: subtask name
     :param model: ``mujoco.MjModel``
@@ -545,8 +563,10 @@ def make_plan(
     :return: list of waypoints
     """
     if task == "kettle":
-        return _with_posture(task, plan_kettle(model, data, p, ee_site, rng=rng), data)
-    return _with_posture(task, PLANNERS[task](model, data, p, ee_site), data)
+        plan = _with_posture(task, plan_kettle(model, data, p, ee_site, rng=rng), data)
+    else:
+        plan = _with_posture(task, PLANNERS[task](model, data, p, ee_site), data)
+    return _cleared(plan, data, p, ee_site)
 
 
 PLANNERS: dict[str, Callable[..., list[Waypoint]]] = {
