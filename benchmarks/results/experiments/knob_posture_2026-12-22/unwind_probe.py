@@ -32,7 +32,6 @@ sys.path.insert(0, str(HERE.parent / "closed_loop_subtasks_2026-12-22"))
 import stage_probe  # noqa: E402
 from kettle_end_probe import expert_kettle_states  # noqa: E402
 
-
 #: the kettle's position in the kitchen's qpos (its free joint's translation)
 KETTLE = slice(23, 26)
 
