@@ -462,7 +462,7 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     monkeypatch.setattr(kitchen_data, "generate_kitchen_dataset", fake_generate)
     monkeypatch.setattr(kitchen_data, "load_kitchen_dataset", lambda path: None)
     config = {"dataset": {"episodes": 3, "seed": 0, "workers": 1, "max_steps": 60, "retreat_turn": 0.0,
-                          "short_retreats": 0.0}}
+                          "short_retreats": 0.0, "held_handovers": 0.0}}
     (tmp_path / "dataset_e3_s0").mkdir()  # a stale cache under the old key
     first = prepare_dataset(tmp_path, config, None)
     assert made == [first] and first.name.startswith("dataset_e3_s0_g")
@@ -479,6 +479,8 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     cut = {"dataset": {**config["dataset"], "short_retreats": 0.5}}
     fifth = prepare_dataset(tmp_path, cut, None)
     assert fifth not in (first, second, third, fourth) and settings[-1]["short_retreats"] == 0.5
+    held = {"dataset": {**config["dataset"], "held_handovers": 0.25}}
+    assert prepare_dataset(tmp_path, held, None) not in made[:-1] and settings[-1]["held_handovers"] == 0.25
 
 
 def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path):

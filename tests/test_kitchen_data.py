@@ -132,6 +132,7 @@ def test_generator_config_names_the_settings():
     assert generator_config(keep_failures=True) != config and generator_config(action_noise=0.0) != config
     assert config["retreat_turn"] == 0.0 and generator_config(retreat_turn=0.4) != config
     assert config["short_retreats"] == 0.0 and generator_config(short_retreats=0.5) != config
+    assert config["held_handovers"] == 0.0 and generator_config(held_handovers=0.5) != config
 
 
 def test_default_path_follows_the_environment(monkeypatch, tmp_path):
@@ -158,4 +159,6 @@ def test_short_retreats_are_recorded_with_the_data(tmp_path):
     assert "50% of subtasks ending without the retreat" in load_kitchen_dataset(path).storage.metadata["description"]
     with pytest.raises(ValueError, match="short_retreats"):
         generate_kitchen_dataset(tmp_path / "bad", episodes=1, workers=1, short_retreats=1.5)
+    with pytest.raises(ValueError, match="held_handovers"):
+        generate_kitchen_dataset(tmp_path / "bad", episodes=1, workers=1, short_retreats=0.5, held_handovers=0.6)
     assert not (tmp_path / "bad").exists()

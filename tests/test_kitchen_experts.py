@@ -221,6 +221,35 @@ def test_a_plan_begun_beside_a_handle_backs_off_first():
     assert make_plan("bottom burner", env.model, env.data, PlanParams(), site)[0].name != "clear"
 
 
+def test_a_held_handover_lets_go_before_it_backs_off():
+    # the kettle set down and still held (release and retreat cut): the next plan opens the fingers, then clears,
+    # and the burner is done without moving the kettle
+    from sb3_extract.envs.experts.plans import OPEN_FINGERS, PlanParams, make_plan
+
+    env = KitchenTaskEnv(tasks=("kettle", "bottom burner"), max_episode_steps=None)
+    env.reset(seed=2)
+    expert = KitchenExpert(env, ("kettle",), rng=np.random.default_rng(2), held_handovers=1.0)
+    phases = set()
+    for _ in range(250):
+        env.step(expert.act())
+        phases.add(expert.current_phase)
+        if expert.finished:
+            break
+    assert expert.finished and env.tasks_completed == 1 and not phases & {"release", "retreat"}
+    assert env.data.qpos[7] + env.data.qpos[8] < OPEN_FINGERS
+    kettle = env.data.body("kettle").xpos.copy()
+    names = [wp.name for wp in make_plan("bottom burner", env.model, env.data, PlanParams(), expert.controller.site_id)]
+    assert names[:2] == ["let go", "clear"]
+    burner = KitchenExpert(env, ("bottom burner",), rng=np.random.default_rng(3), retries=0)
+    for _ in range(160):
+        env.step(burner.act())
+        if burner.finished:
+            break
+    assert env.tasks_completed == 2 and np.linalg.norm(env.data.body("kettle").xpos - kettle) < 0.02
+    with pytest.raises(ValueError, match="held_handovers"):
+        KitchenExpert(env, ("kettle",), short_retreats=0.6, held_handovers=0.5)
+
+
 def test_short_retreats_are_a_probability_drawn_only_when_on():
     env = KitchenTaskEnv(tasks=("microwave",), max_episode_steps=None)
     env.reset(seed=0)

@@ -28,7 +28,7 @@ def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None
         return path
     spec = config["dataset"]
     # the generator's version and settings are in the key: a changed expert never reuses data made by an older one
-    expert = {"retreat_turn": float(spec["retreat_turn"]), "short_retreats": float(spec["short_retreats"])}
+    expert = {key: float(spec[key]) for key in ("retreat_turn", "short_retreats", "held_handovers")}
     generator = kitchen_data.generator_config(max_steps=int(spec["max_steps"]), **expert)
     path = cache / f"dataset_e{spec['episodes']}_s{spec['seed']}_g{short_hash(generator)}"
     if path.exists():

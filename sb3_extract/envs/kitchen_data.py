@@ -153,6 +153,7 @@ def generator_config(
     keep_failures: bool = False,
     retreat_turn: float = 0.0,
     short_retreats: float = 0.0,
+    held_handovers: float = 0.0,
 ) -> dict[str, Any]:
     """
     Everything besides the episode count and seed that decides the generated data: :data:`GENERATOR_VERSION`, a hash
@@ -169,6 +170,7 @@ def generator_config(
         "keep_failures": bool(keep_failures),
         "retreat_turn": float(retreat_turn),
         "short_retreats": float(short_retreats),
+        "held_handovers": float(held_handovers),
     }
 
 
@@ -219,6 +221,7 @@ def generate_episode(
     draw: int = 0,
     retreat_turn: float = 0.0,
     short_retreats: float = 0.0,
+    held_handovers: float = 0.0,
 ) -> dict[str, Any]:
     """
     Roll out the scripted expert for one episode.
@@ -236,6 +239,8 @@ def generate_episode(
         (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
     :param short_retreats: probability that a subtask ends without the expert's retreat, so that the next one starts
         with the hand at the handle it has let go (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
+    :param held_handovers: probability that a subtask ends without the release and the retreat, the hand still
+        holding what it has set down (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
     :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
         ``truncations``, ``infos``) plus ``seed``, ``order`` and ``wasted`` (steps of attempts that ended without
         their subtask done)
@@ -258,6 +263,7 @@ def generate_episode(
         retries=2 if keep_failures else 0,
         retreat_turn=retreat_turn,
         short_retreats=short_retreats,
+        held_handovers=held_handovers,
     )
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_info(env, expert.current_task, 0, len(order), 0)]
@@ -355,6 +361,7 @@ def _create(
     variation: float,
     retreat_turn: float = 0.0,
     short_retreats: float = 0.0,
+    held_handovers: float = 0.0,
 ) -> None:
     minari.create_dataset_from_buffers(
         dataset_id=dataset_id,
@@ -369,6 +376,7 @@ def _create(
             f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}"
             + (f", hand turned up to {retreat_turn} rad per axis after each subtask" if retreat_turn else "")
             + (f", {short_retreats:.0%} of subtasks ending without the retreat" if short_retreats else "")
+            + (f", {held_handovers:.0%} without the release and the retreat" if held_handovers else "")
             + "."
         ),
         requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
@@ -390,6 +398,7 @@ def generate_kitchen_dataset(
     keep_failures: bool = False,
     retreat_turn: float = 0.0,
     short_retreats: float = 0.0,
+    held_handovers: float = 0.0,
 ) -> Path:
     """
     Generate the scripted kitchen dataset.
@@ -411,6 +420,8 @@ def generate_kitchen_dataset(
         that subtasks start from varied hand orientations (see :func:`generate_episode`; 0: off)
     :param short_retreats: probability that a subtask ends without the retreat, so that subtasks also start with the
         hand at the handle of the one before (see :func:`generate_episode`; 0: off)
+    :param held_handovers: probability that a subtask ends without the release and the retreat (see
+        :func:`generate_episode`; 0: off); ``short_retreats + held_handovers`` is at most 1
     :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
     :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
     """
@@ -425,13 +436,15 @@ def generate_kitchen_dataset(
         raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
     if not 0.0 <= short_retreats <= 1.0:
         raise ValueError(f"short_retreats is a probability, in [0, 1]; got {short_retreats}")
+    if not 0.0 <= held_handovers <= 1.0 - short_retreats:
+        raise ValueError(f"held_handovers is a probability, in [0, 1 - short_retreats]; got {held_handovers}")
     check_orders(orders)
     register_envs()
     final, dataset_id = _resolve_target(out)
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} already exists: pass overwrite=True (--overwrite) or choose another path")
     settings = dict(max_steps=max_steps, action_noise=action_noise, variation=variation, keep_failures=keep_failures,
-                    retreat_turn=retreat_turn, short_retreats=short_retreats)
+                    retreat_turn=retreat_turn, short_retreats=short_retreats, held_handovers=held_handovers)
     jobs = [(i, seed, tuple(orders[i % len(orders)]), settings) for i in range(episodes)]
     start = time.time()
     from tqdm.auto import tqdm
@@ -478,7 +491,7 @@ def generate_kitchen_dataset(
             # Minari asks for an author e-mail; a generated local dataset has none
             warnings.filterwarnings("ignore", message=".*author_email.*")
             _create(minari, dataset_id, buffers, episodes, orders, seed, action_noise, variation, retreat_turn,
-                    short_retreats)
+                    short_retreats, held_handovers)
         built = tmp_root / dataset_id
         for data_file in (built / "data").glob("*.hdf5"):
             compress_hdf5(data_file)
@@ -496,7 +509,7 @@ def generate_kitchen_dataset(
                     "seed": seed,
                     "workers": workers,
                     **generator_config(orders, max_steps, action_noise, variation, keep_failures, retreat_turn,
-                                       short_retreats),
+                                       short_retreats, held_handovers),
                     "seconds": elapsed,
                     "steps_per_second": steps / max(elapsed, 1e-9),
                 },
@@ -616,6 +629,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--short-retreats", type=float, default=0.0, help="probability that a subtask ends without the retreat"
     )
+    parser.add_argument(
+        "--held-handovers", type=float, default=0.0,
+        help="probability that a subtask ends without the release and the retreat (still holding what it set down)",
+    )
     args = parser.parse_args(argv)
     generate_kitchen_dataset(
         args.out,
@@ -629,6 +646,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         keep_failures=args.keep_failures,
         retreat_turn=args.retreat_turn,
         short_retreats=args.short_retreats,
+        held_handovers=args.held_handovers,
     )
 
 

@@ -71,6 +71,10 @@ class KitchenExpert:
         has let go: the next plan then begins there and backs off first (``plans.CLEAR_RADIUS``), so the data shows
         each subtask begun from where a controller that stops at the release leaves the arm (0: off, the plans and
         random draws as before)
+    :param held_handovers: probability that a subtask's plan ends without its release and its retreat, the hand
+        still holding what it has set down (a kettle, a knob, a handle): the next plan then lets go and backs off
+        first. Drawn with ``short_retreats`` (one number per plan: below ``held_handovers`` both phases are cut, below
+        their sum the retreat alone); their sum is at most 1
     :param smoothing: weight ``beta`` of the previous action in an exponential smoothing of the actions,
         ``a_t = (1 - beta) a_t^{ctrl} + beta a_{t-1}``: at contact speeds the controller's output oscillates from step
         to step, and the smoothing damps that (0: off). It lags the controller by about ``beta / (1 - beta)`` steps
@@ -87,6 +91,7 @@ class KitchenExpert:
         smoothing: float = ACTION_SMOOTHING,
         retreat_turn: float = 0.0,
         short_retreats: float = 0.0,
+        held_handovers: float = 0.0,
     ) -> None:
         self.env = _kitchen_env(env)
         self.tasks = validate_tasks(tasks)
@@ -103,6 +108,10 @@ class KitchenExpert:
         if not 0.0 <= short_retreats <= 1.0:
             raise ValueError(f"short_retreats is a probability, in [0, 1]; got {short_retreats}")
         self.short_retreats = float(short_retreats)
+        if not 0.0 <= held_handovers <= 1.0 - short_retreats:
+            raise ValueError(f"held_handovers is a probability, in [0, 1 - short_retreats]; got {held_handovers} with "
+                             f"short_retreats {short_retreats}")
+        self.held_handovers = float(held_handovers)
         self.controller = CartesianController(
             self.env.model, self.env.data, joint_limits=self.env.kitchen.robot_env.robot_pos_bound[:7]
         )
@@ -134,9 +143,13 @@ class KitchenExpert:
         params = PlanParams.sample(self.rng, self.variation, retreat_turn=self.retreat_turn)
         model, data, site = self.env.model, self.env.data, self.controller.site_id
         self._plan = make_plan(task, model, data, params, site, rng=self.rng if self.variation > 0 else None)
-        # no draw when off: the random stream (and so the data) of the plans without it
-        if self.short_retreats > 0 and self._plan[-1].name == "retreat" and self.rng.random() < self.short_retreats:
-            self._plan = self._plan[:-1]
+        # no draw when off: the random stream (and so the data) of the plans without them
+        if (self.short_retreats > 0 or self.held_handovers > 0) and self._plan[-1].name == "retreat":
+            draw = self.rng.random()
+            if draw < self.held_handovers and self._plan[-2].name == "release":
+                self._plan = self._plan[:-2]
+            elif draw < self.held_handovers + self.short_retreats:
+                self._plan = self._plan[:-1]
         self._phase = 0
         self._phase_steps = 0
         self._last_error = np.inf

@@ -511,6 +511,9 @@ APPROACH_POSTURE_GAIN = 0.3
 #: knob in 0.44 of tries; cleared first, 0.97). The plans' own retreats end 12 cm or more from every handle, so only a
 #: cut retreat (``KitchenExpert(short_retreats=...)``) or a state left by another controller starts with it
 CLEAR_RADIUS = 0.08
+#: fingers this far apart (m, joints 7 + 8) or more are open: the kettle's handle holds them at 0.065-0.071, open they
+#: stand at 0.076-0.078. A ``clear`` that starts with them closed lets go first
+OPEN_FINGERS = 0.074
 #: the handle sites of the seven subtasks' objects
 HANDLE_SITES = ("microhandle_site", "kettle_site", "knob2_site", "knob4_site", "light_site", "slide_site", "hinge_site2")
 
@@ -544,6 +547,9 @@ def _cleared(plan: list[Waypoint], data: Any, p: PlanParams, ee_site: int) -> li
         return plan
     clear = _retreat(data, ee_site, STANDOFF, RETREAT_SPEED * p.speed_scale, lift=0.03)
     clear.name = "clear"
+    if float(data.qpos[7] + data.qpos[8]) < OPEN_FINGERS:  # still holding what it moved: let go, then back off
+        let_go = Waypoint("let go", _hold_here(ee_site), gripper=1.0, speed=0.1, tol=1.0, max_steps=5, min_steps=5)
+        return [let_go, clear, *plan]
     return [clear, *plan]
 
 
