@@ -481,6 +481,10 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     assert fifth not in (first, second, third, fourth) and settings[-1]["short_retreats"] == 0.5
     held = {"dataset": {**config["dataset"], "held_handovers": 0.25}}
     assert prepare_dataset(tmp_path, held, None) not in made[:-1] and settings[-1]["held_handovers"] == 0.25
+    kettle = {"dataset": {**config["dataset"], "held_handovers": {"kettle": 0.25}}}  # per subtask: yet another
+    assert prepare_dataset(tmp_path, kettle, None) not in made[:-1] and settings[-1]["held_handovers"] == {"kettle": 0.25}
+    with pytest.raises(ValueError, match="unknown subtasks"):
+        prepare_dataset(tmp_path, {"dataset": {**config["dataset"], "held_handovers": {"kettel": 0.25}}}, None)
 
 
 def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path):

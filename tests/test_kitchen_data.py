@@ -133,6 +133,11 @@ def test_generator_config_names_the_settings():
     assert config["retreat_turn"] == 0.0 and generator_config(retreat_turn=0.4) != config
     assert config["short_retreats"] == 0.0 and generator_config(short_retreats=0.5) != config
     assert config["held_handovers"] == 0.0 and generator_config(held_handovers=0.5) != config
+    # per subtask, recorded with sorted keys: the same setting gives the same config whatever its order
+    per_task = generator_config(held_handovers={"kettle": 0.25, "microwave": 0.1})
+    assert per_task["held_handovers"] == {"kettle": 0.25, "microwave": 0.1} and per_task != config
+    assert list(per_task["held_handovers"]) == ["kettle", "microwave"]
+    assert generator_config(held_handovers={"microwave": 0.1, "kettle": 0.25}) == per_task
 
 
 def test_default_path_follows_the_environment(monkeypatch, tmp_path):
@@ -162,3 +167,15 @@ def test_short_retreats_are_recorded_with_the_data(tmp_path):
     with pytest.raises(ValueError, match="held_handovers"):
         generate_kitchen_dataset(tmp_path / "bad", episodes=1, workers=1, short_retreats=0.5, held_handovers=0.6)
     assert not (tmp_path / "bad").exists()
+    with pytest.raises(ValueError, match="unknown subtasks"):
+        generate_kitchen_dataset(tmp_path / "bad", episodes=1, workers=1, held_handovers={"kettel": 0.25})
+    assert not (tmp_path / "bad").exists()
+
+
+def test_rates_per_subtask_from_the_command_line():
+    from sb3_extract.envs.kitchen_data import parse_rate
+
+    assert parse_rate("0.25") == 0.25
+    assert parse_rate("kettle=0.25, bottom burner=0.1") == {"kettle": 0.25, "bottom burner": 0.1}
+    with pytest.raises(ValueError, match="subtask=probability"):
+        parse_rate("kettle=a lot")

@@ -250,6 +250,35 @@ def test_a_held_handover_lets_go_before_it_backs_off():
         KitchenExpert(env, ("kettle",), short_retreats=0.6, held_handovers=0.5)
 
 
+def test_handover_rates_may_be_given_per_subtask():
+    # {"kettle": 1.0}: the kettle's plan is cut, the microwave's (0 by omission) keeps its retreat and draws nothing
+    from sb3_extract.envs.experts.expert import handover_rates, rate_setting
+
+    env = KitchenTaskEnv(tasks=("kettle", "microwave"), max_episode_steps=None)
+    env.reset(seed=0)
+    expert = KitchenExpert(env, ("kettle", "microwave"), rng=np.random.default_rng(5), held_handovers={"kettle": 1.0})
+    expert.act()
+    assert expert._plan[-1].name not in ("retreat", "release")
+    assert expert.held_handovers["kettle"] == 1.0 and expert.held_handovers["microwave"] == 0.0
+    env.reset(seed=0)
+    microwave = KitchenExpert(env, ("microwave",), rng=np.random.default_rng(5), held_handovers={"kettle": 1.0})
+    plain = KitchenExpert(env, ("microwave",), rng=np.random.default_rng(5))
+    microwave.act()
+    plain.act()
+    assert microwave._plan[-1].name == "retreat" and microwave.rng.random() == plain.rng.random()
+    # one number is every subtask's; the sum is checked per subtask
+    short, held = handover_rates(0.5, {"kettle": 0.5})
+    assert set(short.values()) == {0.5} and held["kettle"] == 0.5 and held["light switch"] == 0.0
+    with pytest.raises(ValueError, match="unknown subtasks"):
+        handover_rates(0.0, {"kettel": 0.25})
+    with pytest.raises(ValueError, match="'kettle'"):
+        handover_rates({"kettle": 0.6}, {"kettle": 0.5, "microwave": 0.5})
+    with pytest.raises(ValueError, match="short_retreats"):
+        handover_rates({"microwave": -0.1}, 0.0)
+    assert rate_setting({"microwave": 0.1, "kettle": 0.25}) == {"kettle": 0.25, "microwave": 0.1}
+    assert list(rate_setting({"microwave": 0.1, "kettle": 0.25})) == ["kettle", "microwave"]
+
+
 def test_short_retreats_are_a_probability_drawn_only_when_on():
     env = KitchenTaskEnv(tasks=("microwave",), max_episode_steps=None)
     env.reset(seed=0)

@@ -47,6 +47,7 @@ from typing import Any, Union
 
 import numpy as np
 
+from sb3_extract.envs.experts.expert import SubtaskRate, handover_rates, rate_setting
 from sb3_extract.envs.kitchen import (
     ALL_SUBTASKS,
     KITCHEN_TARGET_ENV_ID,
@@ -152,8 +153,8 @@ def generator_config(
     variation: float = 1.0,
     keep_failures: bool = False,
     retreat_turn: float = 0.0,
-    short_retreats: float = 0.0,
-    held_handovers: float = 0.0,
+    short_retreats: SubtaskRate = 0.0,
+    held_handovers: SubtaskRate = 0.0,
 ) -> dict[str, Any]:
     """
     Everything besides the episode count and seed that decides the generated data: :data:`GENERATOR_VERSION`, a hash
@@ -169,8 +170,8 @@ def generator_config(
         "variation": float(variation),
         "keep_failures": bool(keep_failures),
         "retreat_turn": float(retreat_turn),
-        "short_retreats": float(short_retreats),
-        "held_handovers": float(held_handovers),
+        "short_retreats": rate_setting(short_retreats),
+        "held_handovers": rate_setting(held_handovers),
     }
 
 
@@ -220,8 +221,8 @@ def generate_episode(
     keep_failures: bool = False,
     draw: int = 0,
     retreat_turn: float = 0.0,
-    short_retreats: float = 0.0,
-    held_handovers: float = 0.0,
+    short_retreats: SubtaskRate = 0.0,
+    held_handovers: SubtaskRate = 0.0,
 ) -> dict[str, Any]:
     """
     Roll out the scripted expert for one episode.
@@ -360,8 +361,8 @@ def _create(
     action_noise: float,
     variation: float,
     retreat_turn: float = 0.0,
-    short_retreats: float = 0.0,
-    held_handovers: float = 0.0,
+    short_retreats: SubtaskRate = 0.0,
+    held_handovers: SubtaskRate = 0.0,
 ) -> None:
     minari.create_dataset_from_buffers(
         dataset_id=dataset_id,
@@ -375,12 +376,36 @@ def _create(
             f"Scripted Franka Kitchen demonstrations: {episodes} episodes of 4 subtasks in {len(orders)} orders "
             f"(never {list(TARGET_TASKS)}), seed {seed}, action noise {action_noise}, variation {variation}"
             + (f", hand turned up to {retreat_turn} rad per axis after each subtask" if retreat_turn else "")
-            + (f", {short_retreats:.0%} of subtasks ending without the retreat" if short_retreats else "")
-            + (f", {held_handovers:.0%} without the release and the retreat" if held_handovers else "")
+            + (f", {_rate_text(short_retreats)} ending without the retreat" if short_retreats else "")
+            + (f", {_rate_text(held_handovers)} without the release and the retreat" if held_handovers else "")
             + "."
         ),
         requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
     )
+
+
+def _rate_text(rate: SubtaskRate) -> str:
+    if isinstance(rate, dict):
+        return ", ".join(f"{value:.0%} of the {task} subtasks" for task, value in rate.items())
+    return f"{rate:.0%} of subtasks"
+
+
+def parse_rate(text: str) -> SubtaskRate:
+    """
+    A rate from the command line: ``0.25`` (every subtask) or ``kettle=0.25,bottom burner=0.1`` (those subtasks).
+
+    :raises ValueError: naming the part that is not a number
+    """
+    if "=" not in text:
+        return float(text)
+    rates = {}
+    for part in text.split(","):
+        task, sep, value = part.partition("=")
+        try:
+            rates[task.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"{part!r} is not subtask=probability (e.g. 'kettle=0.25')") from None
+    return rates
 
 
 def generate_kitchen_dataset(
@@ -397,8 +422,8 @@ def generate_kitchen_dataset(
     progress: bool = False,
     keep_failures: bool = False,
     retreat_turn: float = 0.0,
-    short_retreats: float = 0.0,
-    held_handovers: float = 0.0,
+    short_retreats: SubtaskRate = 0.0,
+    held_handovers: SubtaskRate = 0.0,
 ) -> Path:
     """
     Generate the scripted kitchen dataset.
@@ -421,7 +446,8 @@ def generate_kitchen_dataset(
     :param short_retreats: probability that a subtask ends without the retreat, so that subtasks also start with the
         hand at the handle of the one before (see :func:`generate_episode`; 0: off)
     :param held_handovers: probability that a subtask ends without the release and the retreat (see
-        :func:`generate_episode`; 0: off); ``short_retreats + held_handovers`` is at most 1
+        :func:`generate_episode`; 0: off); ``short_retreats + held_handovers`` is at most 1. Each of the two is one
+        number for every subtask or a mapping ``subtask -> probability`` (``{"kettle": 0.25}``)
     :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
     :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
     """
@@ -434,10 +460,8 @@ def generate_kitchen_dataset(
         raise ValueError(f"workers must be positive, got {workers}")
     if retreat_turn < 0:
         raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
-    if not 0.0 <= short_retreats <= 1.0:
-        raise ValueError(f"short_retreats is a probability, in [0, 1]; got {short_retreats}")
-    if not 0.0 <= held_handovers <= 1.0 - short_retreats:
-        raise ValueError(f"held_handovers is a probability, in [0, 1 - short_retreats]; got {held_handovers}")
+    handover_rates(short_retreats, held_handovers)  # ValueError naming the bad setting
+    short_retreats, held_handovers = rate_setting(short_retreats), rate_setting(held_handovers)
     check_orders(orders)
     register_envs()
     final, dataset_id = _resolve_target(out)
@@ -627,11 +651,13 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--retreat-turn", type=float, default=0.0, help="largest turn (rad) of the hand per world axis after each subtask"
     )
     parser.add_argument(
-        "--short-retreats", type=float, default=0.0, help="probability that a subtask ends without the retreat"
+        "--short-retreats", type=parse_rate, default=0.0,
+        help="probability that a subtask ends without the retreat (or per subtask: 'kettle=0.5,microwave=0.25')",
     )
     parser.add_argument(
-        "--held-handovers", type=float, default=0.0,
-        help="probability that a subtask ends without the release and the retreat (still holding what it set down)",
+        "--held-handovers", type=parse_rate, default=0.0,
+        help="probability that a subtask ends without the release and the retreat, still holding what it set down "
+        "(or per subtask, as --short-retreats)",
     )
     args = parser.parse_args(argv)
     generate_kitchen_dataset(

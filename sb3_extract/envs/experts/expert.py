@@ -2,20 +2,66 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from sb3_extract.envs.experts.controller import CartesianController
 from sb3_extract.envs.experts.plans import SETTLE_RATE, PlanParams, Waypoint, make_plan
-from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done, validate_tasks
+from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done, validate_tasks
 
 #: arm joints perturbed at the start (+-rad) and kettle xy perturbation (+-m) used for robustness and variety
 ARM_PERTURBATION = 0.1
 KETTLE_PERTURBATION = 0.02
 #: default weight of the previous action in the expert's action smoothing (see :class:`KitchenExpert`)
 ACTION_SMOOTHING = 0.8
+
+#: a probability for every subtask, or a mapping ``subtask -> probability`` (the subtasks it leaves out: 0)
+SubtaskRate = float | Mapping[str, float]
+
+
+def subtask_rates(value: SubtaskRate, name: str) -> dict[str, float]:
+    """
+    One probability per kitchen subtask, from one number for all of them or a mapping for some.
+
+    :param value: a probability, or a mapping ``subtask -> probability`` (e.g. ``{"kettle": 0.25}``)
+    :param name: the setting's name, for the error message
+    :return: ``{subtask: probability}`` over :data:`~sb3_extract.envs.kitchen.ALL_SUBTASKS`
+    :raises ValueError: for an unknown subtask or a probability outside [0, 1]
+    """
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - set(ALL_SUBTASKS))
+        if unknown:
+            raise ValueError(f"{name} names unknown subtasks {unknown}; the kitchen's are {list(ALL_SUBTASKS)}")
+        rates = {task: float(value.get(task, 0.0)) for task in ALL_SUBTASKS}
+    else:
+        rates = dict.fromkeys(ALL_SUBTASKS, float(value))
+    for task, rate in rates.items():
+        if not 0.0 <= rate <= 1.0:
+            raise ValueError(f"{name} is a probability, in [0, 1]; got {rate} for {task!r}")
+    return rates
+
+
+def handover_rates(short_retreats: SubtaskRate, held_handovers: SubtaskRate) -> tuple[dict[str, float], dict[str, float]]:
+    """
+    The per-subtask probabilities of a cut retreat and of a held handover (see :class:`KitchenExpert`).
+
+    :raises ValueError: for a bad probability or subtask, or a subtask whose two probabilities sum to more than 1
+    """
+    short, held = subtask_rates(short_retreats, "short_retreats"), subtask_rates(held_handovers, "held_handovers")
+    for task in ALL_SUBTASKS:
+        if short[task] + held[task] > 1.0:
+            raise ValueError(f"held_handovers is a probability, in [0, 1 - short_retreats]; got {held[task]} with "
+                             f"short_retreats {short[task]} for {task!r}")
+    return short, held
+
+
+def rate_setting(value: SubtaskRate) -> float | dict[str, float]:
+    """A rate as data records it: a float, or a mapping with sorted keys (so that equal settings hash equal)."""
+    if isinstance(value, Mapping):
+        return {task: float(value[task]) for task in sorted(value)}
+    return float(value)
 
 
 def _kitchen_env(env: Any) -> KitchenTaskEnv:
@@ -70,11 +116,12 @@ class KitchenExpert:
     :param short_retreats: probability that a subtask's plan ends without its retreat, the hand left at the handle it
         has let go: the next plan then begins there and backs off first (``plans.CLEAR_RADIUS``), so the data shows
         each subtask begun from where a controller that stops at the release leaves the arm (0: off, the plans and
-        random draws as before)
+        random draws as before). One number for every subtask or a mapping ``subtask -> probability``
     :param held_handovers: probability that a subtask's plan ends without its release and its retreat, the hand
         still holding what it has set down (a kettle, a knob, a handle): the next plan then lets go and backs off
         first. Drawn with ``short_retreats`` (one number per plan: below ``held_handovers`` both phases are cut, below
-        their sum the retreat alone); their sum is at most 1
+        their sum the retreat alone); their sum is at most 1 for each subtask. A number or a mapping, as
+        ``short_retreats`` (``{"kettle": 0.25}``: the kettle's plans only)
     :param smoothing: weight ``beta`` of the previous action in an exponential smoothing of the actions,
         ``a_t = (1 - beta) a_t^{ctrl} + beta a_{t-1}``: at contact speeds the controller's output oscillates from step
         to step, and the smoothing damps that (0: off). It lags the controller by about ``beta / (1 - beta)`` steps
@@ -90,8 +137,8 @@ class KitchenExpert:
         retries: int = 2,
         smoothing: float = ACTION_SMOOTHING,
         retreat_turn: float = 0.0,
-        short_retreats: float = 0.0,
-        held_handovers: float = 0.0,
+        short_retreats: SubtaskRate = 0.0,
+        held_handovers: SubtaskRate = 0.0,
     ) -> None:
         self.env = _kitchen_env(env)
         self.tasks = validate_tasks(tasks)
@@ -105,13 +152,7 @@ class KitchenExpert:
         if retreat_turn < 0:
             raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
         self.retreat_turn = float(retreat_turn)
-        if not 0.0 <= short_retreats <= 1.0:
-            raise ValueError(f"short_retreats is a probability, in [0, 1]; got {short_retreats}")
-        self.short_retreats = float(short_retreats)
-        if not 0.0 <= held_handovers <= 1.0 - short_retreats:
-            raise ValueError(f"held_handovers is a probability, in [0, 1 - short_retreats]; got {held_handovers} with "
-                             f"short_retreats {short_retreats}")
-        self.held_handovers = float(held_handovers)
+        self.short_retreats, self.held_handovers = handover_rates(short_retreats, held_handovers)
         self.controller = CartesianController(
             self.env.model, self.env.data, joint_limits=self.env.kitchen.robot_env.robot_pos_bound[:7]
         )
@@ -143,12 +184,13 @@ class KitchenExpert:
         params = PlanParams.sample(self.rng, self.variation, retreat_turn=self.retreat_turn)
         model, data, site = self.env.model, self.env.data, self.controller.site_id
         self._plan = make_plan(task, model, data, params, site, rng=self.rng if self.variation > 0 else None)
-        # no draw when off: the random stream (and so the data) of the plans without them
-        if (self.short_retreats > 0 or self.held_handovers > 0) and self._plan[-1].name == "retreat":
+        # no draw when off for this subtask: the random stream (and so the data) of the plans without them
+        short, held = self.short_retreats[task], self.held_handovers[task]
+        if (short > 0 or held > 0) and self._plan[-1].name == "retreat":
             draw = self.rng.random()
-            if draw < self.held_handovers and self._plan[-2].name == "release":
+            if draw < held and self._plan[-2].name == "release":
                 self._plan = self._plan[:-2]
-            elif draw < self.held_handovers + self.short_retreats:
+            elif draw < held + short:
                 self._plan = self._plan[:-1]
         self._phase = 0
         self._phase_steps = 0

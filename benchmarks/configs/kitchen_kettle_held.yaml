@@ -1,0 +1,13 @@
+# Variant of kitchen.yaml (and of kitchen_short_retreats.yaml): half of the subtasks end without the retreat, as in
+# kitchen_short_retreats.yaml, and a quarter of the kettle's plans (the kettle's only) end without the release as
+# well, the kettle set down and still held; the next plan lets go and backs off first. Why
+# (benchmarks/results/experiments/kettle_clearance_2026-12-22, sections 5 and 7): the skills' own kettle hands over
+# set down but still held; held handovers of every subtask made that state work but cost the library accuracy
+# everywhere (held-out error 0.0305 -> 0.0374). Cut only where the skills need it. Everything else as kitchen.yaml.
+base_config: kitchen.yaml
+dataset:
+  short_retreats: 0.5
+  held_handovers: {kettle: 0.25}
+variants:
+  extract_cl_subtasks_parts3_no_qvel_12k: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  extract_cl_subtasks_parts3_no_qvel_12k_alpha_d_05: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.5}}
