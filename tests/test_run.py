@@ -169,6 +169,25 @@ def test_policy_starts_as_the_prior_and_priors_stay_frozen():
     assert not any(p.requires_grad for p in model.policy.prior.parameters())
 
 
+def test_actor_waits_for_actor_learning_starts_while_the_critics_learn():
+    # before actor_learning_starts only the critics move; after it the actor does too, and the alpha_z tuner
+    env = skill_env()
+    model = PriorSAC("SkillPolicy", env, seed=0, alpha_z="auto", actor_learning_starts=250, **FAST)
+    actor_before = {k: v.clone() for k, v in model.actor.state_dict().items()}
+    critic_before = {k: v.clone() for k, v in model.critic.state_dict().items()}
+    alpha_before = model.log_alpha_z.detach().clone()
+    model.learn(200)
+    assert model._n_updates > 0 and model.num_timesteps < 250
+    assert all(th.equal(actor_before[k], v) for k, v in model.actor.state_dict().items())
+    assert any(not th.equal(critic_before[k], v) for k, v in model.critic.state_dict().items())
+    assert th.equal(alpha_before, model.log_alpha_z.detach())
+    model.learn(200, reset_num_timesteps=False)
+    assert any(not th.equal(actor_before[k], v) for k, v in model.actor.state_dict().items())
+    assert not th.equal(alpha_before, model.log_alpha_z.detach())
+    with pytest.raises(ValueError, match="actor_learning_starts"):
+        PriorSAC("SkillPolicy", env, actor_learning_starts=-1)
+
+
 def test_predict_prior_mode_is_the_untrained_policy():
     env = skill_env()
     model = PriorSAC("SkillPolicy", env, seed=0, **FAST)

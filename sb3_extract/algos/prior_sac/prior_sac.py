@@ -157,6 +157,10 @@ class PriorSAC(OffPolicyAlgorithm):
     :param learning_rate: learning rate of Adam for actor, critics and ``alpha_z``
     :param buffer_size: size of the replay buffer in decisions
     :param learning_starts: number of ENV steps collected with the priors before learning starts
+    :param actor_learning_starts: number of ENV steps before the actor (and an auto-tuned ``alpha_z``) starts to
+        learn; from ``learning_starts`` until then only the critics learn, the values of the policy as it starts
+        (a copy of the priors), so that the actor's first updates follow a critic that has seen returns instead of
+        its random initialisation (0: both from ``learning_starts``, as in SAC)
     :param batch_size: minibatch size of each gradient update
     :param tau: the soft update coefficient ("Polyak update", between 0 and 1)
     :param gamma: the discount per decision (``smdp=False``) or per env step (``smdp=True``: must equal the wrapper's)
@@ -205,6 +209,7 @@ class PriorSAC(OffPolicyAlgorithm):
         learning_rate: float | Schedule = 3e-4,
         buffer_size: int = 50_000,
         learning_starts: int = 1000,
+        actor_learning_starts: int = 0,
         batch_size: int = 256,
         tau: float = 0.005,
         gamma: float = 0.99,
@@ -263,6 +268,9 @@ class PriorSAC(OffPolicyAlgorithm):
         if float(alpha_d) < 0:
             raise ValueError(f"alpha_d must be >= 0, got {alpha_d}")
         self.alpha_d = float(alpha_d)
+        if int(actor_learning_starts) < 0:
+            raise ValueError(f"actor_learning_starts must be >= 0 (env steps), got {actor_learning_starts}")
+        self.actor_learning_starts = int(actor_learning_starts)
         self.alpha_z = alpha_z
         self.target_kl = float(target_kl)
         if kl_reduction not in KL_REDUCTIONS:
@@ -416,6 +424,8 @@ class PriorSAC(OffPolicyAlgorithm):
 
         actor_losses, critic_losses, kl_skills, kl_args, alpha_zs, entropies = [], [], [], [], [], []
         single_skill = not self.per_skill_args
+        # the critics alone until actor_learning_starts: they learn the values of the policy as it starts
+        update_actor = self.num_timesteps >= self.actor_learning_starts
         for gradient_step in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             discounts = data.discounts if data.discounts is not None else self.gamma
@@ -439,10 +449,11 @@ class PriorSAC(OffPolicyAlgorithm):
             # alpha_z toward the target divergence (SPiRL): L = -log(alpha) (E_d KL_z,d - target)
             if self.alpha_z_optimizer is not None and self.log_alpha_z is not None:
                 alpha_z = th.exp(self.log_alpha_z.detach()).squeeze()
-                loss_alpha = alpha_loss(self.log_alpha_z, expected_kl_arg, self.target_kl)
-                self.alpha_z_optimizer.zero_grad()
-                loss_alpha.backward()
-                self.alpha_z_optimizer.step()
+                if update_actor:
+                    loss_alpha = alpha_loss(self.log_alpha_z, expected_kl_arg, self.target_kl)
+                    self.alpha_z_optimizer.zero_grad()
+                    loss_alpha.backward()
+                    self.alpha_z_optimizer.step()
             else:
                 alpha_z = self.alpha_z_tensor
             alpha_zs.append(alpha_z.item())
@@ -461,26 +472,28 @@ class PriorSAC(OffPolicyAlgorithm):
             self.critic.optimizer.step()
 
             # actor loss sum_d pi_d [ -min_i Q_i,d(s, z_d) + alpha_z KL_z,d ] + alpha_d KL_d (critics frozen here)
-            self.critic.requires_grad_(False)
-            q_pi = self._min_q(self.critic, data.observations, dist, single_skill)
-            loss_pi = actor_loss(dist.logits, q_pi, kl_arg, kl_skill, self.alpha_d, alpha_z)
-            self.critic.requires_grad_(True)
-            self.actor.optimizer.zero_grad()
-            loss_pi.backward()
-            self.actor.optimizer.step()
+            if update_actor:
+                self.critic.requires_grad_(False)
+                q_pi = self._min_q(self.critic, data.observations, dist, single_skill)
+                loss_pi = actor_loss(dist.logits, q_pi, kl_arg, kl_skill, self.alpha_d, alpha_z)
+                self.critic.requires_grad_(True)
+                self.actor.optimizer.zero_grad()
+                loss_pi.backward()
+                self.actor.optimizer.step()
+                actor_losses.append(loss_pi.item())
 
             if gradient_step % self.target_update_interval == 0:
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
 
             critic_losses.append(loss_q.item())
-            actor_losses.append(loss_pi.item())
             kl_skills.append(kl_skill.mean().item())
             kl_args.append(expected_kl_arg.mean().item())
             entropies.append(dist.detach().skill_entropy().mean().item())
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/actor_loss", np.mean(actor_losses))
+        if actor_losses:
+            self.logger.record("train/actor_loss", np.mean(actor_losses))
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         self.logger.record("train/kl_skill", np.mean(kl_skills))
         self.logger.record("train/kl_arg", np.mean(kl_args))
