@@ -188,6 +188,24 @@ def test_actor_waits_for_actor_learning_starts_while_the_critics_learn():
         PriorSAC("SkillPolicy", env, actor_learning_starts=-1)
 
 
+def test_auto_alpha_d_follows_the_skill_kl_and_is_saved(tmp_path):
+    # the dual loss raises alpha_d while E KL(pi_d || p_d) is above target_kl_d and lowers it below
+    env = skill_env()
+    strict = PriorSAC("SkillPolicy", env, seed=0, alpha_d="auto_0.1", target_kl_d=0.0, **FAST).learn(300)
+    loose = PriorSAC("SkillPolicy", env, seed=0, alpha_d="auto_0.1", target_kl_d=10.0, **FAST).learn(300)
+    assert strict.log_alpha_d.item() > np.log(0.1) > loose.log_alpha_d.item()
+    assert strict.alpha_d_optimizer is not None and strict.alpha_d_tensor is None
+    strict.save(tmp_path / "model.zip")
+    loaded = PriorSAC.load(tmp_path / "model.zip", env=env)
+    assert loaded.alpha_d == "auto_0.1" and th.allclose(loaded.log_alpha_d, strict.log_alpha_d)
+    fixed = PriorSAC("SkillPolicy", env, seed=0, alpha_d=0.3, **FAST)
+    assert fixed.log_alpha_d is None and fixed.alpha_d_tensor.item() == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="alpha_d"):
+        PriorSAC("SkillPolicy", env, alpha_d="fixed")
+    with pytest.raises(ValueError, match="alpha_d"):
+        PriorSAC("SkillPolicy", env, alpha_d=-0.1)
+
+
 def test_predict_prior_mode_is_the_untrained_policy():
     env = skill_env()
     model = PriorSAC("SkillPolicy", env, seed=0, **FAST)

@@ -14,3 +14,6 @@ variants:
   # the actor stays the priors' copy for the first 30k env steps while the critics learn its values: the priors' mode
   # does 2.0-2.4 at 0 env steps, and every run so far fell to 0-1.0 within 10k
   extract_cl_subtasks_parts3_no_qvel_12k_alpha_d_05_actor_30k: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: 0.5, actor_learning_starts: 30000}}
+  # alpha_d tuned toward a skill KL of 0.05 per skill (about 1 nat of true KL over the 21 skills): at 60k the
+  # actor_30k run had collapsed onto one skill (pi 1.0 on a skill of prior 0.004 at every decision, return 0.0)
+  extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05}}

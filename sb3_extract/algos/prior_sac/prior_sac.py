@@ -169,7 +169,11 @@ class PriorSAC(OffPolicyAlgorithm):
     :param replay_buffer_class: replay buffer class (default: ``SkillReplayBuffer`` / ``DictSkillReplayBuffer``)
     :param replay_buffer_kwargs: keyword arguments of the replay buffer
     :param optimize_memory_usage: memory-efficient replay buffer variant (see SB3)
-    :param alpha_d: weight of ``KL(pi_d || p_d)``
+    :param alpha_d: weight of ``KL(pi_d || p_d)``; ``"auto"`` (or ``"auto_<init>"``, default init 1.0) tunes it toward
+        ``target_kl_d``, so that the skill choice cannot drift from the skill prior (and saturate on one skill) however
+        far the critics' values of the skills part
+    :param target_kl_d: target of the skill KL ``E_s KL(pi_d || p_d)`` when ``alpha_d`` is auto-tuned, on the scale
+        of ``kl_reduction`` (with ``"mean"``, the true KL divided by the number of skills K)
     :param alpha_z: weight of ``KL(pi_z || p_z)``; ``"auto"`` (or ``"auto_<init>"``, default init 1.0) tunes it
         toward ``target_kl`` (SPiRL style)
     :param target_kl: target of the expected argument KL ``E_d KL_z,d`` when ``alpha_z`` is auto-tuned, on the scale
@@ -218,9 +222,10 @@ class PriorSAC(OffPolicyAlgorithm):
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         optimize_memory_usage: bool = False,
-        alpha_d: float = 0.1,
+        alpha_d: float | str = 0.1,
         alpha_z: float | str = 0.01,
         target_kl: float = 5.0,
+        target_kl_d: float = 0.05,
         kl_reduction: str = "mean",
         per_skill_args: bool = True,
         smdp: bool = False,
@@ -265,9 +270,8 @@ class PriorSAC(OffPolicyAlgorithm):
             supported_action_spaces=(spaces.Dict,),
             support_multi_env=True,
         )
-        if float(alpha_d) < 0:
-            raise ValueError(f"alpha_d must be >= 0, got {alpha_d}")
-        self.alpha_d = float(alpha_d)
+        self.alpha_d = alpha_d if isinstance(alpha_d, str) else float(alpha_d)
+        self.target_kl_d = float(target_kl_d)
         if int(actor_learning_starts) < 0:
             raise ValueError(f"actor_learning_starts must be >= 0 (env steps), got {actor_learning_starts}")
         self.actor_learning_starts = int(actor_learning_starts)
@@ -287,6 +291,8 @@ class PriorSAC(OffPolicyAlgorithm):
         self.library_path: str | None = None
         self.log_alpha_z: th.Tensor | None = None
         self.alpha_z_optimizer: th.optim.Adam | None = None
+        self.log_alpha_d: th.Tensor | None = None
+        self.alpha_d_optimizer: th.optim.Adam | None = None
         self.num_decisions = 0
         self._skill_len_buffer: deque = deque(maxlen=stats_window_size)
 
@@ -388,18 +394,28 @@ class PriorSAC(OffPolicyAlgorithm):
         self._convert_train_freq()
         self._create_aliases()
 
-        if isinstance(self.alpha_z, str):
-            if not self.alpha_z.startswith("auto"):
-                raise ValueError(f"alpha_z must be a float, 'auto' or 'auto_<initial value>', got {self.alpha_z!r}")
-            init_value = float(self.alpha_z.split("_")[1]) if "_" in self.alpha_z else 1.0
-            if init_value <= 0:
-                raise ValueError(f"The initial value of alpha_z must be > 0, got {init_value}")
-            self.log_alpha_z = th.log(th.full((1,), init_value, device=self.device)).requires_grad_(True)
+        log_alpha_z, self.alpha_z_tensor = self._kl_weight("alpha_z", self.alpha_z)
+        if log_alpha_z is not None:
+            self.log_alpha_z = log_alpha_z
             self.alpha_z_optimizer = th.optim.Adam([self.log_alpha_z], lr=self.lr_schedule(1))
-        else:
-            if float(self.alpha_z) < 0:
-                raise ValueError(f"alpha_z must be >= 0, got {self.alpha_z}")
-            self.alpha_z_tensor = th.tensor(float(self.alpha_z), device=self.device)
+        log_alpha_d, self.alpha_d_tensor = self._kl_weight("alpha_d", self.alpha_d)
+        if log_alpha_d is not None:
+            self.log_alpha_d = log_alpha_d
+            self.alpha_d_optimizer = th.optim.Adam([self.log_alpha_d], lr=self.lr_schedule(1))
+
+    def _kl_weight(self, name: str, value: float | str) -> tuple[th.Tensor | None, th.Tensor | None]:
+        """A KL weight: ``(log weight to tune, None)`` for ``"auto"`` / ``"auto_<init>"``, ``(None, fixed weight)``
+        for a number."""
+        if isinstance(value, str):
+            if not value.startswith("auto"):
+                raise ValueError(f"{name} must be a float, 'auto' or 'auto_<initial value>', got {value!r}")
+            init_value = float(value.split("_")[1]) if "_" in value else 1.0
+            if init_value <= 0:
+                raise ValueError(f"The initial value of {name} must be > 0, got {init_value}")
+            return th.log(th.full((1,), init_value, device=self.device)).requires_grad_(True), None
+        if float(value) < 0:
+            raise ValueError(f"{name} must be >= 0, got {value}")
+        return None, th.tensor(float(value), device=self.device)
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
@@ -418,11 +434,10 @@ class PriorSAC(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
         optimizers: list[th.optim.Optimizer] = [self.actor.optimizer, self.critic.optimizer]
-        if self.alpha_z_optimizer is not None:
-            optimizers.append(self.alpha_z_optimizer)
+        optimizers += [opt for opt in (self.alpha_z_optimizer, self.alpha_d_optimizer) if opt is not None]
         self._update_learning_rate(optimizers)
 
-        actor_losses, critic_losses, kl_skills, kl_args, alpha_zs, entropies = [], [], [], [], [], []
+        actor_losses, critic_losses, kl_skills, kl_args, alpha_zs, alpha_ds, entropies = [], [], [], [], [], [], []
         single_skill = not self.per_skill_args
         # the critics alone until actor_learning_starts: they learn the values of the policy as it starts
         update_actor = self.num_timesteps >= self.actor_learning_starts
@@ -455,14 +470,27 @@ class PriorSAC(OffPolicyAlgorithm):
                     loss_alpha.backward()
                     self.alpha_z_optimizer.step()
             else:
+                assert self.alpha_z_tensor is not None
                 alpha_z = self.alpha_z_tensor
             alpha_zs.append(alpha_z.item())
+            # alpha_d toward the target skill divergence, the same dual loss
+            if self.alpha_d_optimizer is not None and self.log_alpha_d is not None:
+                alpha_d = th.exp(self.log_alpha_d.detach()).squeeze()
+                if update_actor:
+                    loss_alpha_d = alpha_loss(self.log_alpha_d, kl_skill.detach(), self.target_kl_d)
+                    self.alpha_d_optimizer.zero_grad()
+                    loss_alpha_d.backward()
+                    self.alpha_d_optimizer.step()
+            else:
+                assert self.alpha_d_tensor is not None
+                alpha_d = self.alpha_d_tensor
+            alpha_ds.append(alpha_d.item())
 
             # critic target y = r + discount (1 - done) V'(s'), V' with the target critics
             with th.no_grad():
                 next_kl_skill, next_kl_arg = next_dist.kl(next_prior, self.kl_reduction)
                 next_q = self._min_q(self.critic_target, data.next_observations, next_dist, single_skill)
-                next_values = soft_skill_value(next_dist.logits, next_q, next_kl_arg, next_kl_skill, self.alpha_d, alpha_z)
+                next_values = soft_skill_value(next_dist.logits, next_q, next_kl_arg, next_kl_skill, alpha_d, alpha_z)
                 targets = critic_target(data.rewards, data.dones, discounts, next_values)
 
             # critic loss on the head of the STORED skill, at the stored argument
@@ -475,7 +503,7 @@ class PriorSAC(OffPolicyAlgorithm):
             if update_actor:
                 self.critic.requires_grad_(False)
                 q_pi = self._min_q(self.critic, data.observations, dist, single_skill)
-                loss_pi = actor_loss(dist.logits, q_pi, kl_arg, kl_skill, self.alpha_d, alpha_z)
+                loss_pi = actor_loss(dist.logits, q_pi, kl_arg, kl_skill, alpha_d, alpha_z)
                 self.critic.requires_grad_(True)
                 self.actor.optimizer.zero_grad()
                 loss_pi.backward()
@@ -499,7 +527,7 @@ class PriorSAC(OffPolicyAlgorithm):
         self.logger.record("train/kl_arg", np.mean(kl_args))
         self.logger.record("train/skill_entropy", np.mean(entropies))
         self.logger.record("train/alpha_z", np.mean(alpha_zs))
-        self.logger.record("train/alpha_d", self.alpha_d)
+        self.logger.record("train/alpha_d", np.mean(alpha_ds))
 
     # ------------------------------------------------------------------ rollouts (env steps, not decisions)
     def learn(
@@ -678,7 +706,11 @@ class PriorSAC(OffPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]
-        if self.alpha_z_optimizer is not None:
-            state_dicts.append("alpha_z_optimizer")
-            return state_dicts, ["log_alpha_z"]
-        return state_dicts, ["alpha_z_tensor"]
+        variables = []
+        for name in ("alpha_z", "alpha_d"):
+            if getattr(self, f"{name}_optimizer") is not None:
+                state_dicts.append(f"{name}_optimizer")
+                variables.append(f"log_{name}")
+            else:
+                variables.append(f"{name}_tensor")
+        return state_dicts, variables
