@@ -431,6 +431,22 @@ class PriorSAC(OffPolicyAlgorithm):
             q_values = critic.per_skill(obs, dist.rsample_args())
         return th.stack(q_values, dim=0).min(dim=0).values
 
+    def _kl_weight_step(self, name: str, divergence: th.Tensor, target: float, update: bool) -> th.Tensor:
+        """The KL weight ``name`` for this gradient step; a tuned one first takes a step of its dual loss (if
+        ``update``)."""
+        log_alpha, optimizer = getattr(self, f"log_{name}"), getattr(self, f"{name}_optimizer")
+        if optimizer is None or log_alpha is None:
+            fixed = getattr(self, f"{name}_tensor")
+            assert fixed is not None
+            return fixed
+        alpha = th.exp(log_alpha.detach()).squeeze()
+        if update:
+            loss = alpha_loss(log_alpha, divergence.detach(), target)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        return alpha
+
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         self.policy.set_training_mode(True)
         optimizers: list[th.optim.Optimizer] = [self.actor.optimizer, self.critic.optimizer]
@@ -461,29 +477,10 @@ class PriorSAC(OffPolicyAlgorithm):
             kl_skill, kl_arg = dist.kl(prior, self.kl_reduction)
             expected_kl_arg = skill_expectation(dist.probs.detach(), kl_arg.detach())
 
-            # alpha_z toward the target divergence (SPiRL): L = -log(alpha) (E_d KL_z,d - target)
-            if self.alpha_z_optimizer is not None and self.log_alpha_z is not None:
-                alpha_z = th.exp(self.log_alpha_z.detach()).squeeze()
-                if update_actor:
-                    loss_alpha = alpha_loss(self.log_alpha_z, expected_kl_arg, self.target_kl)
-                    self.alpha_z_optimizer.zero_grad()
-                    loss_alpha.backward()
-                    self.alpha_z_optimizer.step()
-            else:
-                assert self.alpha_z_tensor is not None
-                alpha_z = self.alpha_z_tensor
+            # alpha_z and alpha_d toward their target divergences (SPiRL): L = -log(alpha) (E KL - target)
+            alpha_z = self._kl_weight_step("alpha_z", expected_kl_arg, self.target_kl, update_actor)
+            alpha_d = self._kl_weight_step("alpha_d", kl_skill, self.target_kl_d, update_actor)
             alpha_zs.append(alpha_z.item())
-            # alpha_d toward the target skill divergence, the same dual loss
-            if self.alpha_d_optimizer is not None and self.log_alpha_d is not None:
-                alpha_d = th.exp(self.log_alpha_d.detach()).squeeze()
-                if update_actor:
-                    loss_alpha_d = alpha_loss(self.log_alpha_d, kl_skill.detach(), self.target_kl_d)
-                    self.alpha_d_optimizer.zero_grad()
-                    loss_alpha_d.backward()
-                    self.alpha_d_optimizer.step()
-            else:
-                assert self.alpha_d_tensor is not None
-                alpha_d = self.alpha_d_tensor
             alpha_ds.append(alpha_d.item())
 
             # critic target y = r + discount (1 - done) V'(s'), V' with the target critics
