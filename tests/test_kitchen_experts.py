@@ -182,11 +182,12 @@ def test_retreat_turn_zero_draws_the_plans_of_before():
         PlanParams.sample(np.random.default_rng(0), retreat_turn=-1.0)
 
 
-def _kettle_left_at_its_handle():
-    # the kettle done by an expert that never retreats: the hand ends at the put-down kettle's handle, fingers open
+def _kettle_done_by_a_cut_plan(**cut):
+    # the kettle done by an expert whose plan is cut (KitchenExpert(short_retreats=1.0) or held_handovers=1.0): the
+    # hand ends at the put-down kettle's handle; returns the env, the expert and the phases it ran
     env = KitchenTaskEnv(tasks=("kettle", "bottom burner"), max_episode_steps=None)
     env.reset(seed=2)
-    expert = KitchenExpert(env, ("kettle",), rng=np.random.default_rng(2), short_retreats=1.0)
+    expert = KitchenExpert(env, ("kettle",), rng=np.random.default_rng(2), **cut)
     phases = set()
     for _ in range(250):
         env.step(expert.act())
@@ -194,6 +195,12 @@ def _kettle_left_at_its_handle():
         if expert.finished:
             break
     assert expert.finished and env.tasks_completed == 1
+    return env, expert, phases
+
+
+def _kettle_left_at_its_handle():
+    # the kettle done by an expert that never retreats: the hand ends at the put-down kettle's handle, fingers open
+    env, expert, phases = _kettle_done_by_a_cut_plan(short_retreats=1.0)
     assert "release" in phases and "retreat" not in phases
     return env, expert
 
@@ -226,16 +233,8 @@ def test_a_held_handover_lets_go_before_it_backs_off():
     # and the burner is done without moving the kettle
     from sb3_extract.envs.experts.plans import OPEN_FINGERS, PlanParams, make_plan
 
-    env = KitchenTaskEnv(tasks=("kettle", "bottom burner"), max_episode_steps=None)
-    env.reset(seed=2)
-    expert = KitchenExpert(env, ("kettle",), rng=np.random.default_rng(2), held_handovers=1.0)
-    phases = set()
-    for _ in range(250):
-        env.step(expert.act())
-        phases.add(expert.current_phase)
-        if expert.finished:
-            break
-    assert expert.finished and env.tasks_completed == 1 and not phases & {"release", "retreat"}
+    env, expert, phases = _kettle_done_by_a_cut_plan(held_handovers=1.0)
+    assert not phases & {"release", "retreat"}
     assert env.data.qpos[7] + env.data.qpos[8] < OPEN_FINGERS
     kettle = env.data.body("kettle").xpos.copy()
     names = [wp.name for wp in make_plan("bottom burner", env.model, env.data, PlanParams(), expert.controller.site_id)]

@@ -28,12 +28,9 @@ def prepare_dataset(cache: Path, config: dict[str, Any], dataset_arg: str | None
         return path
     spec = config["dataset"]
     # the generator's version and settings are in the key: a changed expert never reuses data made by an older one
-    from sb3_extract.envs.experts.expert import handover_rates, rate_setting
-
-    handover_rates(spec["short_retreats"], spec["held_handovers"])  # a bad rate fails here, before any generation
-    # rates are a number or per subtask ({kettle: 0.25})
-    expert = {"retreat_turn": float(spec["retreat_turn"]), "short_retreats": rate_setting(spec["short_retreats"]),
-              "held_handovers": rate_setting(spec["held_handovers"])}
+    # rates are a number or per subtask ({kettle: 0.25}); generator_config refuses a bad one before any generation
+    expert = {"retreat_turn": float(spec["retreat_turn"]), "short_retreats": spec["short_retreats"],
+              "held_handovers": spec["held_handovers"]}
     generator = kitchen_data.generator_config(max_steps=int(spec["max_steps"]), **expert)
     path = cache / f"dataset_e{spec['episodes']}_s{spec['seed']}_g{short_hash(generator)}"
     if path.exists():

@@ -160,7 +160,11 @@ def generator_config(
     Everything besides the episode count and seed that decides the generated data: :data:`GENERATOR_VERSION`, a hash
     of the expert's and the generator's source (:func:`generator_source_hash`) and the settings. A changed expert or
     generator changes it, so caches keyed on it never hand out stale data.
+
+    :raises ValueError: for bad ``short_retreats`` / ``held_handovers`` (see
+        :func:`~sb3_extract.envs.experts.expert.handover_rates`)
     """
+    handover_rates(short_retreats, held_handovers)
     return {
         "generator_version": GENERATOR_VERSION,
         "source": generator_source_hash(),
@@ -400,7 +404,7 @@ def parse_rate(text: str) -> SubtaskRate:
         return float(text)
     rates = {}
     for part in text.split(","):
-        task, sep, value = part.partition("=")
+        task, _, value = part.partition("=")
         try:
             rates[task.strip()] = float(value)
         except ValueError:
@@ -460,9 +464,11 @@ def generate_kitchen_dataset(
         raise ValueError(f"workers must be positive, got {workers}")
     if retreat_turn < 0:
         raise ValueError(f"retreat_turn must be >= 0 (rad), got {retreat_turn}")
-    handover_rates(short_retreats, held_handovers)  # ValueError naming the bad setting
-    short_retreats, held_handovers = rate_setting(short_retreats), rate_setting(held_handovers)
     check_orders(orders)
+    # ValueError naming a bad rate; the rates as recorded (a number or a mapping with sorted keys)
+    generator = generator_config(orders, max_steps, action_noise, variation, keep_failures, retreat_turn,
+                                 short_retreats, held_handovers)
+    short_retreats, held_handovers = generator["short_retreats"], generator["held_handovers"]
     register_envs()
     final, dataset_id = _resolve_target(out)
     if final.exists() and not overwrite:
@@ -532,8 +538,7 @@ def generate_kitchen_dataset(
                     "first_draw_complete": None if keep_failures else float(np.mean([d == 1 for d in draws])),
                     "seed": seed,
                     "workers": workers,
-                    **generator_config(orders, max_steps, action_noise, variation, keep_failures, retreat_turn,
-                                       short_retreats, held_handovers),
+                    **generator,
                     "seconds": elapsed,
                     "steps_per_second": steps / max(elapsed, 1e-9),
                 },

@@ -157,7 +157,7 @@ class PriorSAC(OffPolicyAlgorithm):
     :param learning_rate: learning rate of Adam for actor, critics and ``alpha_z``
     :param buffer_size: size of the replay buffer in decisions
     :param learning_starts: number of ENV steps collected with the priors before learning starts
-    :param actor_learning_starts: number of ENV steps before the actor (and an auto-tuned ``alpha_z``) starts to
+    :param actor_learning_starts: number of ENV steps before the actor (and auto-tuned ``alpha_z``, ``alpha_d``) start to
         learn; from ``learning_starts`` until then only the critics learn, the values of the policy as it starts
         (a copy of the priors), so that the actor's first updates follow a critic that has seen returns instead of
         its random initialisation (0: both from ``learning_starts``, as in SAC)
@@ -394,28 +394,27 @@ class PriorSAC(OffPolicyAlgorithm):
         self._convert_train_freq()
         self._create_aliases()
 
-        log_alpha_z, self.alpha_z_tensor = self._kl_weight("alpha_z", self.alpha_z)
-        if log_alpha_z is not None:
-            self.log_alpha_z = log_alpha_z
-            self.alpha_z_optimizer = th.optim.Adam([self.log_alpha_z], lr=self.lr_schedule(1))
-        log_alpha_d, self.alpha_d_tensor = self._kl_weight("alpha_d", self.alpha_d)
-        if log_alpha_d is not None:
-            self.log_alpha_d = log_alpha_d
-            self.alpha_d_optimizer = th.optim.Adam([self.log_alpha_d], lr=self.lr_schedule(1))
+        for name in ("alpha_z", "alpha_d"):
+            self._setup_kl_weight(name)
 
-    def _kl_weight(self, name: str, value: float | str) -> tuple[th.Tensor | None, th.Tensor | None]:
-        """A KL weight: ``(log weight to tune, None)`` for ``"auto"`` / ``"auto_<init>"``, ``(None, fixed weight)``
-        for a number."""
+    def _setup_kl_weight(self, name: str) -> None:
+        """``<name>_tensor`` for a fixed weight (a number); ``log_<name>`` and its ``<name>_optimizer`` for a tuned one
+        (``"auto"`` / ``"auto_<init>"``)."""
+        value = getattr(self, name)
         if isinstance(value, str):
             if not value.startswith("auto"):
                 raise ValueError(f"{name} must be a float, 'auto' or 'auto_<initial value>', got {value!r}")
             init_value = float(value.split("_")[1]) if "_" in value else 1.0
             if init_value <= 0:
                 raise ValueError(f"The initial value of {name} must be > 0, got {init_value}")
-            return th.log(th.full((1,), init_value, device=self.device)).requires_grad_(True), None
+            log_alpha = th.log(th.full((1,), init_value, device=self.device)).requires_grad_(True)
+            setattr(self, f"log_{name}", log_alpha)
+            setattr(self, f"{name}_optimizer", th.optim.Adam([log_alpha], lr=self.lr_schedule(1)))
+            setattr(self, f"{name}_tensor", None)
+            return
         if float(value) < 0:
             raise ValueError(f"{name} must be >= 0, got {value}")
-        return None, th.tensor(float(value), device=self.device)
+        setattr(self, f"{name}_tensor", th.tensor(float(value), device=self.device))
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
