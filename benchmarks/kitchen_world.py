@@ -9,8 +9,10 @@
 ``oracle`` and ``subtasks`` run the expert as ``benchmarks/kitchen_experts.py`` does (perturbed starts, dataset
 randomisation; the oracle without action noise, subtasks with 0.03) and also report, per plan phase, the share of
 episodes in which the phase ran into its ``max_steps`` limit, the median step at which each subtask is first done and
-the mean action change ``|a_t - a_{t-1}|``. Only the expert's public attributes and ``_plan``/``_phase``/
-``_phase_steps`` are read, so the script measures older versions of the expert too (``PYTHONPATH=<other checkout>``).
+the mean action change ``|a_t - a_{t-1}|``. ``--short-retreats`` / ``--held-handovers`` run the expert with a dataset's
+handover settings (``--short-retreats 0.5 --held-handovers kettle=0.25``: ``configs/kitchen_kettle_held.yaml``'s
+data). Only the expert's public attributes and ``_plan``/``_phase``/``_phase_steps`` are read, so the script measures
+older versions of the expert too (``PYTHONPATH=<other checkout>``).
 
 ``dataset`` reads a Minari folder from ``sb3_extract.envs.kitchen_data`` and reports the episode length, completion
 per order, the target's context (bottom-burner frames with the microwave open and the kettle moved; episodes doing
@@ -48,8 +50,12 @@ def _phase_key(expert: Any) -> tuple | None:
     return (expert.task_index, id(expert._plan), expert._phase)
 
 
-def profile_episode(tasks: Sequence[str], seed: int, max_steps: int, noise: float) -> dict[str, Any]:
-    """One expert episode (as ``run_expert``) with per-phase step-limit hits, first-done steps and action changes."""
+def profile_episode(
+    tasks: Sequence[str], seed: int, max_steps: int, noise: float, expert_kwargs: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """One expert episode (as ``run_expert``) with per-phase step-limit hits, first-done steps and action changes.
+
+    ``expert_kwargs`` go to :class:`KitchenExpert` (e.g. ``short_retreats``, ``held_handovers``: the data's settings)."""
     from sb3_extract.envs.experts import KitchenExpert, perturb_start
     from sb3_extract.envs.kitchen import KitchenTaskEnv, subtask_done
 
@@ -57,7 +63,7 @@ def profile_episode(tasks: Sequence[str], seed: int, max_steps: int, noise: floa
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     perturb_start(env, rng)
-    expert = KitchenExpert(env, tasks, rng=rng, variation=1.0, action_noise=noise)
+    expert = KitchenExpert(env, tasks, rng=rng, variation=1.0, action_noise=noise, **(expert_kwargs or {}))
     first_done: dict[str, int] = {}
     hits: set[str] = set()
     phase_steps: dict[str, int] = defaultdict(int)
@@ -134,10 +140,16 @@ def summarise_profiles(rows: list[dict[str, Any]], tasks: Sequence[str]) -> dict
     }
 
 
+def _expert_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    from sb3_extract.envs.kitchen_data import parse_rate
+
+    return {"short_retreats": parse_rate(args.short_retreats), "held_handovers": parse_rate(args.held_handovers)}
+
+
 def cmd_oracle(args: argparse.Namespace) -> dict[str, Any]:
     from sb3_extract.envs.kitchen import TARGET_TASKS
 
-    jobs = [(TARGET_TASKS, args.seed_base + s, args.max_steps, 0.0) for s in range(args.seeds)]
+    jobs = [(TARGET_TASKS, args.seed_base + s, args.max_steps, 0.0, _expert_kwargs(args)) for s in range(args.seeds)]
     start = time.time()
     out = summarise_profiles(_map(jobs, args.workers), TARGET_TASKS)
     out["seconds"] = time.time() - start
@@ -150,7 +162,7 @@ def cmd_subtasks(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
     start = time.time()
     for task in ALL_SUBTASKS:
-        jobs = [((task,), 10_000 + s, 200, 0.03) for s in range(args.seeds)]
+        jobs = [((task,), 10_000 + s, 200, 0.03, _expert_kwargs(args)) for s in range(args.seeds)]
         out[task] = summarise_profiles(_map(jobs, args.workers), (task,))
         print(task, json.dumps({k: out[task][k] for k in ("all_done", "first_done_median", "limit_hit_share")}), flush=True)
     out["seconds"] = time.time() - start
@@ -417,6 +429,9 @@ def main(argv: list[str] | None = None) -> None:
         p.add_argument("--max-steps", type=int, default=280)
         p.add_argument("--workers", type=int, default=1)
         p.add_argument("--seed-base", type=int, default=30_000, help="first seed (oracle)")
+        # the data's handover settings (as sb3_extract.envs.kitchen_data's options of the same names)
+        p.add_argument("--short-retreats", default="0", help="e.g. 0.5, or per subtask 'kettle=0.5'")
+        p.add_argument("--held-handovers", default="0", help="e.g. 0.25, or per subtask 'kettle=0.25'")
     p = sub.add_parser("dataset")
     p.add_argument("--path", required=True)
     p = sub.add_parser("episodes")

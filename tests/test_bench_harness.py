@@ -93,6 +93,18 @@ def test_stage_probe_expert_finishes_the_next_subtask_from_a_start_within_its_bu
         probe.probe("unused", stage=3, subtasks=2)
 
 
+def test_kitchen_world_runs_the_expert_with_the_datas_handover_settings():
+    world = _load_script("kitchen_world.py")
+    args = world.argparse.Namespace(short_retreats="kettle=1.0", held_handovers="0")
+    assert world._expert_kwargs(args) == {"short_retreats": {"kettle": 1.0}, "held_handovers": 0.0}
+    # the microwave's plan ends with its retreat before the next subtask, unless every plan is told to skip it
+    plain = world.profile_episode(("microwave", "kettle"), 10_000, 80, 0.0)
+    short = world.profile_episode(("microwave", "kettle"), 10_000, 80, 0.0, {"short_retreats": 1.0})
+    assert "microwave" in plain["first_done"] and "microwave" in short["first_done"]
+    assert plain["phase_steps"].get("microwave/retreat", 0) > 0
+    assert "microwave/retreat" not in short["phase_steps"]
+
+
 def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
     import numpy as np
     from gymnasium import spaces
