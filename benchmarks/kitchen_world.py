@@ -4,6 +4,7 @@
     python benchmarks/kitchen_world.py oracle --seeds 100            # target order, 280 steps, seeds 30000..
     python benchmarks/kitchen_world.py subtasks --seeds 100          # each subtask alone, 200 steps, seeds 10000..
     python benchmarks/kitchen_world.py dataset --path DIR            # statistics of a generated dataset
+    python benchmarks/kitchen_world.py dataset --path DIR --cluster-seeds 5   # ... and the median segment per K-means seed
     python benchmarks/kitchen_world.py episodes --episodes 200       # instrumented generation (retries, tails)
 
 ``oracle`` and ``subtasks`` run the expert as ``benchmarks/kitchen_experts.py`` does (perturbed starts, dataset
@@ -281,7 +282,7 @@ def _episode_order(episode: dict[str, Any]) -> tuple[str, ...]:
     return next((tuple(o) for o in DATASET_ORDERS if tuple(o[: len(labels)]) == labels), labels)
 
 
-def dataset_stats(episodes: list[dict[str, Any]], extraction: bool = True) -> dict[str, Any]:
+def dataset_stats(episodes: list[dict[str, Any]], extraction: bool = True, cluster_seeds: int = 1) -> dict[str, Any]:
     """Length, completion per order, context, compressibility (and the default extraction's segments)."""
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
 
@@ -308,17 +309,22 @@ def dataset_stats(episodes: list[dict[str, Any]], extraction: bool = True) -> di
         out["wasted_share"] = float(np.concatenate([e["wasted"][1:] for e in episodes]).mean())
     out.update(context_stats(episodes))
     if extraction:
-        out.update(extraction_stats(episodes))
+        out.update(extraction_stats(episodes, cluster_seeds))
     return out
 
 
-def extraction_stats(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+def extraction_stats(episodes: list[dict[str, Any]], cluster_seeds: int = 1) -> dict[str, Any]:
     """Segments of the default extraction (state embedder of the observations, ``ClusterConfig(n_skills=8, seed=0)``)
-    and the compressibility of 30-step windows grouped by extracted skill."""
+    and the compressibility of 30-step windows grouped by extracted skill. With ``cluster_seeds`` > 1 also the median
+    segment of the same extraction with K-means seeds ``0..cluster_seeds-1`` (its spread over seeds: on 120 episodes
+    of the default data seeds 0-4 gave medians from 28 to 46)."""
     from sb3_extract.offline.cluster import ClusterConfig, extract_skills
 
     embeddings = [e["observations"][: len(e["actions"])].astype(np.float32) for e in episodes]
     extraction = extract_skills(embeddings, ClusterConfig(n_skills=8, seed=0))
+    by_seed = {0: extraction}
+    for seed in range(1, cluster_seeds):
+        by_seed[seed] = extract_skills(embeddings, ClusterConfig(n_skills=8, seed=seed))
     lengths = np.array([len(s) for s in extraction.segments])
     groups: dict[Any, list[np.ndarray]] = defaultdict(list)
     for s in extraction.segments:
@@ -330,6 +336,9 @@ def extraction_stats(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "mean_segment": float(lengths.mean()),
         "frames_in_segments_over_30": float(lengths[lengths > WINDOW].sum() / max(frames, 1)),
         "compressibility_by_skill": window_compressibility(groups),
+        **({"median_segment_by_cluster_seed": {
+            seed: float(np.median([len(s) for s in ex.segments])) for seed, ex in by_seed.items()
+        }} if cluster_seeds > 1 else {}),
     }
 
 
@@ -342,7 +351,7 @@ def cmd_dataset(args: argparse.Namespace) -> dict[str, Any]:
         orders = generation["orders"]
         for i, e in enumerate(episodes):
             e["order"] = tuple(orders[i % len(orders)])
-    out = dataset_stats(episodes)
+    out = dataset_stats(episodes, cluster_seeds=args.cluster_seeds)
     if generation is not None:
         draws = generation.get("draws")
         if draws:
@@ -434,6 +443,8 @@ def main(argv: list[str] | None = None) -> None:
         p.add_argument("--held-handovers", default="0", help="e.g. 0.25, or per subtask 'kettle=0.25'")
     p = sub.add_parser("dataset")
     p.add_argument("--path", required=True)
+    p.add_argument("--cluster-seeds", type=int, default=1,
+                   help="also report the median segment of the default extraction under K-means seeds 0..N-1")
     p = sub.add_parser("episodes")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)

@@ -105,6 +105,23 @@ def test_kitchen_world_runs_the_expert_with_the_datas_handover_settings():
     assert "microwave/retreat" not in short["phase_steps"]
 
 
+def test_kitchen_world_reports_the_median_segment_under_other_cluster_seeds():
+    import numpy as np
+
+    world = _load_script("kitchen_world.py")
+    rng = np.random.default_rng(0)
+    # random walks: segments of every length, and K-means solutions that differ with the seed
+    episodes = [{"observations": np.cumsum(rng.normal(size=(81, 6)), axis=0), "actions": rng.normal(size=(80, 9))}
+                for _ in range(6)]
+    one = world.extraction_stats(episodes)
+    three = world.extraction_stats(episodes, cluster_seeds=3)
+    assert "median_segment_by_cluster_seed" not in one
+    by_seed = three["median_segment_by_cluster_seed"]
+    assert sorted(by_seed) == [0, 1, 2]
+    assert by_seed[0] == one["median_segment"] == three["median_segment"]
+    assert all(1 <= m <= 80 for m in by_seed.values())
+
+
 def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
     import numpy as np
     from gymnasium import spaces
