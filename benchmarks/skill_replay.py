@@ -41,6 +41,7 @@ import json
 import os
 import sys
 from collections import defaultdict
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -330,31 +331,27 @@ def _runs(labels: np.ndarray) -> list[tuple[int, int, int]]:
     return runs
 
 
-def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, episodes: int,
-                   robot_noise: float, z_source: str = "encoder") -> dict[str, Any]:
-    """Each subtask alone, from the recorded state where the expert started it: does the library's reconstruction of
-    that stretch complete it (and do the recorded actions)? Isolates a skill's accuracy from the drift a whole-episode
-    replay accumulates (a closed-loop library runs there as :class:`ClosedLoopPlayer` with ``begin`` / ``end``). And do
-    the priors alone (:class:`PriorPlayer`, given the stretch's length plus one skill)? Per subtask: attempts, raw,
-    skills and priors success rates; per attempt (``attempts``): the subtasks the episode had done before it (its
-    context) and the three results."""
-    import torch as th
-
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
-    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
-    from sb3_extract.library import SkillLibrary
+def _segments_by_episode(extraction_path: str) -> dict[int, list[Any]]:
     from sb3_extract.offline.extraction_io import load_extraction
 
-    th.set_num_threads(1)
-    library = SkillLibrary.load(library_path)
-    dataset = load_kitchen_dataset(dataset_path)
     by_episode: dict[int, list[Any]] = defaultdict(list)
     for segment in load_extraction(extraction_path)[0].segments:
         by_episode[segment.trajectory].append(segment)
-    seeds = episode_seeds(dataset)
-    tally: dict[str, dict[str, int]] = defaultdict(lambda: {"attempts": 0, "raw": 0, "skills": 0, "priors": 0})
-    attempts: list[dict[str, Any]] = []  # one per attempt: episode, subtask, the subtasks done before it, results
+    return by_episode
 
+
+def subtask_attempts(library: Any, dataset: Any, by_episode: dict[int, list[Any]], indices: Sequence[int],
+                     robot_noise: float, z_source: str = "encoder", priors: bool = True,
+                     raw_results: dict[tuple[int, int], bool] | None = None) -> list[dict[str, Any]]:
+    """The attempts of :func:`subtask_replay` for the episodes ``indices`` of a loaded ``dataset`` and ``library``:
+    one dict per subtask attempt with the episode, the subtask, the subtasks done before it and the results ``raw``,
+    ``skills`` (and ``priors`` with ``priors=True``). ``raw_results`` keeps the raw replays' results by
+    ``(episode, start)`` between calls (they do not depend on the library)."""
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
+
+    seeds = episode_seeds(dataset)
+    raw_results = {} if raw_results is None else raw_results
+    attempts: list[dict[str, Any]] = []
     envs: dict[str, Any] = {}  # one env per subtask, reused: building a kitchen costs far more than a reset
 
     def start(name: str, state: np.ndarray, seed: int) -> tuple[Any, np.ndarray]:
@@ -369,9 +366,7 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
         return bool(subtask_done(env.data.qpos, name))
 
     try:
-        for index, episode in enumerate(dataset.iterate_episodes()):
-            if index == episodes:
-                break
+        for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=list(indices)), strict=True):
             actions = np.asarray(episode.actions, dtype=np.float32)
             segments = sorted(by_episode[index], key=lambda s: s.start)
             states = np.asarray(episode.infos["sim_state"])
@@ -388,22 +383,69 @@ def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, e
                 stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, observations, z_source)
                            if library.closed_loop else plan[begin:end])
                 seed = seeds[index] + begin
-                attempt = {"episode": index, "subtask": name, "after": after,
-                           "raw": run(name, states[begin], actions[begin:end], seed),
-                           "skills": run(name, states[begin], stretch, seed),
-                           "priors": run(name, states[begin], PriorPlayer(library, end - begin + library.max_skill_len,
-                                                                           action_before(begin, actions, None)), seed)}
+                if (index, begin) not in raw_results:
+                    raw_results[(index, begin)] = run(name, states[begin], actions[begin:end], seed)
+                attempt = {"episode": index, "subtask": name, "after": after, "raw": raw_results[(index, begin)],
+                           "skills": run(name, states[begin], stretch, seed)}
+                if priors:
+                    attempt["priors"] = run(name, states[begin], PriorPlayer(
+                        library, end - begin + library.max_skill_len, action_before(begin, actions, None)), seed)
                 attempts.append(attempt)
-                tally[name]["attempts"] += 1
-                for key in ("raw", "skills", "priors"):
-                    tally[name][key] += attempt[key]
     finally:
         for env in envs.values():
             env.close()
+    return attempts
+
+
+def subtask_replay(library_path: str, dataset_path: str, extraction_path: str, episodes: int,
+                   robot_noise: float, z_source: str = "encoder") -> dict[str, Any]:
+    """Each subtask alone, from the recorded state where the expert started it: does the library's reconstruction of
+    that stretch complete it (and do the recorded actions)? Isolates a skill's accuracy from the drift a whole-episode
+    replay accumulates (a closed-loop library runs there as :class:`ClosedLoopPlayer` with ``begin`` / ``end``). And do
+    the priors alone (:class:`PriorPlayer`, given the stretch's length plus one skill)? Per subtask: attempts, raw,
+    skills and priors success rates; per attempt (``attempts``): the subtasks the episode had done before it (its
+    context) and the three results."""
+    import torch as th
+
+    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
+    from sb3_extract.library import SkillLibrary
+
+    th.set_num_threads(1)
+    library = SkillLibrary.load(library_path)
+    dataset = load_kitchen_dataset(dataset_path)
+    indices = range(min(episodes, dataset.total_episodes))
+    attempts = subtask_attempts(library, dataset, _segments_by_episode(extraction_path), indices, robot_noise, z_source)
+    tally: dict[str, dict[str, int]] = defaultdict(lambda: {"attempts": 0, "raw": 0, "skills": 0, "priors": 0})
+    for attempt in attempts:
+        tally[attempt["subtask"]]["attempts"] += 1
+        for key in ("raw", "skills", "priors"):
+            tally[attempt["subtask"]][key] += attempt[key]
     per_subtask = {name: {"attempts": t["attempts"], **{key: t[key] / t["attempts"] for key in ("raw", "skills", "priors")}}
                    for name, t in sorted(tally.items())}
-    return {"library": library_path, "episodes": min(episodes, dataset.total_episodes), "per_subtask": per_subtask,
-            "attempts": attempts}
+    return {"library": library_path, "episodes": len(indices), "per_subtask": per_subtask, "attempts": attempts}
+
+
+def replay_validator(dataset_path: str, extraction_path: str, episodes: Sequence[int],
+                     robot_noise: float = 0.01) -> Callable[[Any], dict[str, float]]:
+    """A pretraining validator (``pretrain_library(validator=...)``): ``replay_miss``, the share of the subtasks that
+    the recorded actions complete from their recorded starts in ``episodes`` and the library's skills do not
+    (:func:`subtask_attempts`, without the priors; the raw replays run once)."""
+    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
+
+    dataset = load_kitchen_dataset(dataset_path)
+    by_episode = _segments_by_episode(extraction_path)
+    raw_results: dict[tuple[int, int], bool] = {}
+
+    def validate(library: Any) -> dict[str, float]:
+        attempts = subtask_attempts(library, dataset, by_episode, episodes, robot_noise, priors=False,
+                                    raw_results=raw_results)
+        raw = [a for a in attempts if a["raw"]]
+        if not raw:
+            raise ValueError(f"The recorded actions complete no subtask in episodes {list(episodes)}: nothing to "
+                             "validate on; pick other episodes")
+        return {"replay_miss": 1.0 - sum(a["skills"] for a in raw) / len(raw)}
+
+    return validate
 
 
 def prior_rollouts(library_path: str, episodes: int, max_episode_steps: int = 280, seed: int = 0) -> dict[str, Any]:

@@ -452,6 +452,37 @@ def test_sweep_report_and_resume(tmp_path):
     assert 1 <= result["summary"]["predicted_length"] <= 10 and result["summary"]["abs_error"] > 0
 
 
+def test_select_by_replay_keeps_the_epoch_whose_skills_miss_the_fewest_subtasks(tmp_path):
+    import json
+
+    from harness.sweep import _select_by, build_extract_library
+
+    from sb3_extract.library import SkillLibrary
+
+    config_path = tmp_path / "tiny.yaml"
+    # 90 steps: the microwave, the first subtask of these episodes, is done in each
+    config_path.write_text(TINY_CONFIG.replace("max_steps: 60", "max_steps: 90") + "variants:\n"
+                           "  picked: {base: extract, select_by: {replay_episodes: 2, every_epochs: 1}, pretrain: {epochs: 2}}\n")
+    config = load_config(config_path)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    dataset = prepare_dataset(cache, config, None)
+    picked = build_extract_library(cache, dataset, config, "picked")
+    stats = SkillLibrary.load(picked).stats["pretrain"]
+    history = json.loads((picked.parent / "history.json").read_text())
+    misses = [h["val/replay_miss"] for h in history]
+    assert len(misses) == 2 and all(0.0 <= m <= 1.0 for m in misses)
+    assert stats["best_metric"] == "val/replay_miss" and stats["best_value"] == min(misses)
+    assert stats["best_epoch"] == int(np.argmin(misses)) + 1
+    # selection is part of the library's identity: the same settings without it are another library
+    config["unpicked"] = {k: v for k, v in config["picked"].items() if k != "select_by"}
+    config["variants"]["unpicked"] = "extract"
+    assert build_extract_library(cache, dataset, config, "unpicked").parent != picked.parent
+    for bad in ({"episodes": 2}, {"replay_episodes": 0}):
+        with pytest.raises(ValueError, match="select_by takes replay_episodes"):
+            _select_by({"select_by": bad})
+
+
 def test_raw_replay_reproduces_generated_episodes(tmp_path):
     # reset with the recorded seed, then the recorded start state: the recorded actions give the recorded completions
 

@@ -185,6 +185,53 @@ def test_best_epoch_on_held_out_open_loop_error_is_kept(tmp_path):
     assert library.model.rollout_error(val[list(range(len(val)))]).item() == pytest.approx(min(errors), rel=1e-4)
 
 
+def _weights_sum(model):
+    return float(sum(param.double().sum() for param in model.parameters()))
+
+
+def test_a_validator_picks_the_epoch_and_leaves_the_training_as_it_was(tmp_path):
+    dataset = make_dataset(n_traj=8, length=20)
+    extraction = extract(dataset)
+    scores = iter([5.0, 3.0, 4.0])
+    seen = []
+
+    def validator(library):
+        assert isinstance(library, SkillLibrary)
+        assert not any(param.requires_grad for param in library.model.parameters())
+        seen.append(_weights_sum(library.model))
+        return {"miss": next(scores)}
+
+    config = tiny_config(epochs=9, lr=3e-2, val_fraction=0.25, best_metric="val/miss")
+    library = pretrain_library(dataset, extraction, config, tmp_path / "run", validator=validator, validate_every=3)
+    history = json.loads((tmp_path / "run" / "history.json").read_text())
+    assert [h["epoch"] for h in history if "val/miss" in h] == [3, 6, 9]
+    assert [h["val/miss"] for h in history if "val/miss" in h] == [5.0, 3.0, 4.0]
+    stats = library.stats["pretrain"]
+    assert (stats["best_metric"], stats["best_epoch"], stats["best_value"]) == ("val/miss", 6, 3.0)
+    # the library holds the weights the validator saw at epoch 6
+    assert _weights_sum(library.model) == pytest.approx(seen[1], rel=1e-12)
+    # and the training itself is the unvalidated run's, epoch for epoch
+    plain = tiny_config(epochs=9, lr=3e-2, val_fraction=0.25, best_metric=None)
+    pretrain_library(dataset, extraction, plain, tmp_path / "plain")
+    unvalidated = json.loads((tmp_path / "plain" / "history.json").read_text())
+    assert [h["train/total"] for h in history] == [h["train/total"] for h in unvalidated]
+
+
+def test_a_validator_is_checked(tmp_path):
+    dataset = make_dataset(n_traj=8, length=20)
+    extraction = extract(dataset)
+    config = tiny_config(epochs=2, val_fraction=0.25, best_metric="val/miss")
+    with pytest.raises(ValueError, match="validate_every"):
+        pretrain_library(dataset, extraction, config, tmp_path / "a", validator=lambda lib: {"miss": 0.0},
+                         validate_every=0)
+    assert not (tmp_path / "a").exists()  # refused before anything is written
+    with pytest.raises(TypeError, match="mapping"):
+        pretrain_library(dataset, extraction, config, tmp_path / "b", validator=lambda lib: 0.5)
+    # a best_metric that neither the validation nor the validator computes
+    with pytest.raises(ValueError, match="val/miss.*available.*val/hit"):
+        pretrain_library(dataset, extraction, config, tmp_path / "c", validator=lambda lib: {"hit": 1.0})
+
+
 def test_patience_stops_training(tmp_path):
     dataset = make_dataset(n_traj=8, length=20)
     extraction = extract(dataset)

@@ -20,6 +20,8 @@ variants:
   # the same with a lower skill-KL target: seed 1 of the 0.05 run stayed at 2.0 through 150k, looping on a skill of
   # prior 0.01-0.02 that its critics overvalued; a target of 0.02 holds the policy closer to the priors
   extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_kl02: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.02}}
-  # the same library (same seed and budget) with every checkpoint of its 12k steps kept (25 epochs, ~1.1k steps,
-  # apart): which of them replays the data best? (benchmarks/results/experiments/seeds_2026-12-23/checkpoint_replay.py)
-  extract_cl_subtasks_parts3_no_qvel_12k_ckpts: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17], keep_checkpoints: 12}}
+  # the same library (same seed and budget), its epoch picked by replay instead of by the held-out reconstruction
+  # error: the closed-loop skills' replay fell from 12k to 36k steps while that error fell by a third
+  # (kettle_clearance_2026-12-22 section 4); every 25 epochs (~1.1k steps) the skills replay each subtask of the
+  # dataset's last 10 episodes from its recorded start
+  extract_cl_subtasks_parts3_no_qvel_12k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}

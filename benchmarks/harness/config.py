@@ -21,11 +21,11 @@ SECTION_KEYS: dict[str, set[str]] = {
     "dataset": {"episodes", "seed", "workers", "max_steps", "retreat_turn", "short_retreats",
                 "held_handovers"},
     "env": {"max_episode_steps", "gamma"},
-    "extract": {"embedder", "cluster", "skills_from", "parts", "pretrain", "algo", "wrapper"},
+    "extract": {"embedder", "cluster", "skills_from", "parts", "pretrain", "select_by", "algo", "wrapper"},
     "spirl": {"horizon", "pretrain", "algo", "wrapper"},
     "sac": {"algo"},
     "bc_sac": {"bc", "algo"},
-    "extract_cl": {"embedder", "cluster", "skills_from", "parts", "pretrain", "algo", "wrapper"},
+    "extract_cl": {"embedder", "cluster", "skills_from", "parts", "pretrain", "select_by", "algo", "wrapper"},
     "spirl_cl": {"horizon", "pretrain", "algo", "wrapper"},
     "variants": set(),  # any names: see load_config
 }

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import dataclasses
 import multiprocessing as mp
 import sys
 import time
@@ -141,17 +142,45 @@ def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any
     from sb3_extract.offline.pretrain import pretrain_library
 
     extraction_folder = prepare_extraction(cache, dataset_path, config, method)
+    select_by = _select_by(config[method])
     pretrain = _pretrain_config(config[method])
-    key = short_hash([extraction_key(dataset_path, config, method), pretrain.to_dict()])
+    if select_by:
+        pretrain = dataclasses.replace(pretrain, best_metric="val/replay_miss")
+    # select_by joins the key only where it is set: the libraries cached before it keep their names
+    key = short_hash([extraction_key(dataset_path, config, method), pretrain.to_dict(), *([select_by] if select_by else [])])
     run_dir = cache / f"library_{builtin(config, method)}_{key}"
     if (run_dir / "final_library").exists():
         return run_dir / "final_library"
     print(f"pretraining the {method} library in {run_dir}", flush=True)
     resume = run_dir.exists() and any((run_dir / "checkpoints").glob("*.pt"))
-    library = pretrain_library(load_minari(dataset_path), load_extraction(extraction_folder)[0], pretrain,
+    dataset = load_minari(dataset_path)
+    validation: dict[str, Any] = {}
+    if select_by:
+        from skill_replay import replay_validator
+
+        last = range(max(len(dataset) - select_by["replay_episodes"], 0), len(dataset))
+        validation = {"validator": replay_validator(str(dataset_path), str(extraction_folder), last),
+                      "validate_every": select_by["every_epochs"]}
+    library = pretrain_library(dataset, load_extraction(extraction_folder)[0], pretrain,
                                out_dir=run_dir, resume=resume, embedder={"name": config[method].get("embedder", "state")},
-                               action_low=-np.ones(9), action_high=np.ones(9))
+                               action_low=-np.ones(9), action_high=np.ones(9), **validation)
     return _finish_library(run_dir, library)
+
+
+def _select_by(section: dict[str, Any]) -> dict[str, Any] | None:
+    """``select_by: {replay_episodes: N, every_epochs: E}``: keep the pretraining epoch whose skills miss the fewest
+    subtasks from their recorded starts in the dataset's last N episodes (``skill_replay.replay_validator``, checked
+    every E epochs and after the last) instead of the one with the lowest held-out reconstruction error. Returns the
+    episodes and the interval, or None without the key."""
+    spec = section.get("select_by")
+    if spec is None:
+        return None
+    unknown = sorted(set(spec) - {"replay_episodes", "every_epochs"})
+    episodes, every = int(spec.get("replay_episodes", 10)), int(spec.get("every_epochs", 25))
+    if unknown or episodes < 1 or every < 1:
+        raise ValueError(f"select_by takes replay_episodes (>= 1, default 10) and every_epochs (>= 1, default 25), "
+                         f"got {spec!r}")
+    return {"replay_episodes": episodes, "every_epochs": every}
 
 
 def build_spirl_library(cache: Path, dataset_path: Path, config: dict[str, Any], method: str = "spirl") -> Path:

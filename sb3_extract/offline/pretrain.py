@@ -24,10 +24,11 @@ The training loop itself (resumable checkpoints, validation, DDP under ``torchru
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -215,6 +216,8 @@ def pretrain_library(
     action_high: np.ndarray | Sequence[float] | None = None,
     resume: bool = False,
     callback: Callable[[int, dict[str, float]], None] | None = None,
+    validator: Callable[[SkillLibrary], Mapping[str, float]] | None = None,
+    validate_every: int = 1,
 ) -> SkillLibrary:
     """Pretrain the skill model on extracted skills and save it as a :class:`SkillLibrary` in ``<out_dir>/library``.
 
@@ -230,10 +233,17 @@ def pretrain_library(
     :param action_high: see ``action_low``
     :param resume: continue from the last checkpoint in ``out_dir``
     :param callback: ``callback(epoch, metrics)`` after each epoch (raise in it to stop training)
+    :param validator: ``validator(library) -> {name: value}`` on a library of the model as it is at the end of every
+        ``validate_every``-th epoch (and the last), e.g. the share of a held-out set of subtasks its skills miss when
+        run in the environment; logged as ``val/<name>``, and ``config.best_metric="val/<name>"`` keeps the epoch
+        where it was lowest. It does not change the training itself (:mod:`sb3_extract.offline.training`).
+    :param validate_every: epochs between two validations
     :return: the trained library (also saved)
     """
     config = config or PretrainConfig()
     _check_dataset(dataset)
+    if validate_every < 1:
+        raise ValueError(f"validate_every must be >= 1 (epochs), got {validate_every}")
     segments = segments_to_array(extraction.segments)
     clusterer = getattr(extraction, "clusterer", None)
     n_skills = extraction.n_skills if hasattr(extraction, "n_skills") else int(segments[:, 3].max(initial=-1)) + 1
@@ -257,7 +267,27 @@ def pretrain_library(
         write_json(
             out / "train_config.json", {"kind": "pretrain", "config": config.to_dict(), "model": model_config.to_dict()}
         )
-    result = train_skill_model(model, train_windows, val_windows, config, out, fingerprint, resume, callback)
+
+    def as_library(skill_model: SkillModel, stats: dict[str, Any] | None = None) -> SkillLibrary:
+        return SkillLibrary(
+            skill_model,
+            low,
+            high,
+            progress_threshold=config.progress_threshold,
+            z_max=config.z_max,
+            embedder=embedder,
+            env_id=getattr(dataset, "env_id", None),
+            clustering=None if clusterer is None else clusterer.to_arrays(),
+            stats=stats,
+        )
+
+    def validate(skill_model: SkillModel) -> Mapping[str, float]:
+        assert validator is not None
+        # the library freezes its model: validate a copy, on the CPU where environments run
+        return validator(as_library(copy.deepcopy(skill_model).cpu()))
+
+    result = train_skill_model(model, train_windows, val_windows, config, out, fingerprint, resume, callback,
+                               validator=None if validator is None else validate, validate_every=validate_every)
 
     final = result.history[-1] if result.history else {}
     stats = {
@@ -281,17 +311,7 @@ def pretrain_library(
             "total_steps": dataset.total_steps,
         },
     }
-    library = SkillLibrary(
-        model.cpu(),
-        low,
-        high,
-        progress_threshold=config.progress_threshold,
-        z_max=config.z_max,
-        embedder=embedder,
-        env_id=getattr(dataset, "env_id", None),
-        clustering=None if clusterer is None else clusterer.to_arrays(),
-        stats=jsonable(stats),
-    )
+    library = as_library(model.cpu(), jsonable(stats))
     if rank == 0:
         library.save(out / LIBRARY_DIR)
     return library

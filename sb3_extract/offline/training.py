@@ -6,6 +6,11 @@ Interrupted runs resume from the last checkpoint with ``resume=True``: model, op
 torch RNG state are restored and the window offsets and shuffling of epoch ``e`` depend only on ``(seed, e)``,
 so a resumed run continues exactly as the uninterrupted one would have (on the same device).
 
+A ``validator`` adds a validation of the user's own, e.g. how often the skills complete their subtasks when run in the
+environment: ``validator(model) -> {name: value}`` every ``validate_every`` epochs (and after the last), logged as
+``val/<name>``, and ``best_metric="val/<name>"`` then keeps the epoch where it was lowest. It runs in eval mode, under
+``no_grad`` and on a forked torch RNG, so a validated run trains exactly as an unvalidated one.
+
 The loop also runs unchanged under ``torchrun`` (``WORLD_SIZE > 1``): each rank trains on its
 ``DistributedSampler`` share inside ``DistributedDataParallel`` (NCCL on GPUs, gloo on CPUs; ``batch_size`` is per
 rank); only rank 0 writes checkpoints and logs. See ``docs/scaling.md`` for the commands, one node or several.
@@ -19,7 +24,7 @@ import json
 import logging
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,7 +47,11 @@ from sb3_extract.skill_model import SkillModel
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["TrainConfig", "TrainResult", "split_segments", "train_skill_model", "trainable_copy"]
+__all__ = ["TrainConfig", "TrainResult", "Validator", "split_segments", "train_skill_model", "trainable_copy"]
+
+#: A validation of the user's own: ``validator(model) -> {name: value}``, logged as ``val/<name>`` (lower is better
+#: where ``TrainConfig.best_metric`` names one).
+Validator = Callable[[SkillModel], Mapping[str, float]]
 
 
 @dataclass(frozen=True)
@@ -243,19 +252,37 @@ def evaluate(model: SkillModel, loader: DataLoader, device: th.device, world: in
     return _mean_losses(sums, count, device, world)
 
 
+def _run_validator(validator: Validator, model: SkillModel, rank: int, world: int) -> dict[str, float]:
+    """``val/<name>`` metrics of ``validator(model)``, computed on rank 0 (and sent to the others)."""
+    result: list[Any] = [None]
+    if rank == 0:
+        model.eval()
+        with th.no_grad(), th.random.fork_rng(devices=[]):
+            values = validator(model)
+        if not isinstance(values, Mapping) or not values:
+            raise TypeError(f"validator must return a non-empty mapping of metric names to numbers, got {values!r}")
+        result[0] = {f"val/{name}": float(value) for name, value in values.items()}
+    if world > 1:
+        dist.broadcast_object_list(result, src=0)
+    return result[0]
+
+
 class _BestModel:
     """The weights of the epoch with the lowest ``metric`` seen so far (kept on the CPU, saved with checkpoints)."""
 
-    def __init__(self, metric: str | None) -> None:
+    def __init__(self, metric: str | None, sparse: bool = False) -> None:
         self.metric = metric
+        self.sparse = sparse  # the metric may come from a validator that does not run every epoch
         self.value: float | None = None
         self.epoch: int | None = None
         self.weights: dict[str, th.Tensor] | None = None
 
-    def update(self, epoch: int, metrics: dict[str, float], model: nn.Module) -> None:
+    def update(self, epoch: int, metrics: dict[str, float], model: nn.Module, validated: bool = True) -> None:
         if self.metric is None:
             return
         if self.metric not in metrics:
+            if self.sparse and not validated:
+                return  # the validator did not run this epoch
             available = sorted(k for k in metrics if k.startswith("val/"))
             raise ValueError(f"best_metric {self.metric!r} is not a validation metric; available: {available}")
         value = float(metrics[self.metric])
@@ -290,6 +317,8 @@ def train_skill_model(
     resume: bool = False,
     callback: Callable[[int, dict[str, float]], None] | None = None,
     desc: str = "pretrain",
+    validator: Validator | None = None,
+    validate_every: int = 1,
 ) -> TrainResult:
     """Train ``model`` in place on skill windows with AdamW, with validation, logging and checkpoints.
 
@@ -302,8 +331,12 @@ def train_skill_model(
     :param resume: continue from the latest checkpoint in ``out_dir`` if there is one
     :param callback: called as ``callback(epoch, metrics)`` after each finished (and checkpointed) epoch
     :param desc: label of the progress bar
+    :param validator: ``validator(model) -> {name: value}``, logged as ``val/<name>`` (see the module docstring)
+    :param validate_every: run the validator every this many epochs, and after the last one
     :return: the training history and counters
     """
+    if validate_every < 1:
+        raise ValueError(f"validate_every must be >= 1 (epochs), got {validate_every}")
     out = Path(out_dir)
     rank, world, device = _setup_distributed(config.device)
     model.to(device)
@@ -317,7 +350,7 @@ def train_skill_model(
     optimizer = th.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
 
     start_epoch, step, history = 0, 0, []
-    best = _BestModel(config.best_metric)
+    best = _BestModel(config.best_metric, sparse=validator is not None)
     stopped = False  # early stopping (patience) ended the run
     state = load_latest_checkpoint(out, fingerprint) if resume else None
     if state is not None:
@@ -337,7 +370,7 @@ def train_skill_model(
         train_windows, config.batch_size, True, config.seed, rank, world, config.num_workers, device.type == "cuda"
     )
     val_loader = None
-    if config.best_metric is not None and (val_windows is None or not len(val_windows)):
+    if config.best_metric is not None and validator is None and (val_windows is None or not len(val_windows)):
         logger.warning("No validation windows: best_metric %r is ignored, the last epoch's model is kept.", config.best_metric)
         best = _BestModel(None)
     if val_windows is not None and len(val_windows):
@@ -396,10 +429,15 @@ def train_skill_model(
             metrics.update({f"train/{k}": v for k, v in _mean_losses(sums, count, device, world).items()})
             if val_loader is not None:
                 metrics.update({f"val/{k}": v for k, v in evaluate(model, val_loader, device, world, config.seed).items()})
+            last = epoch + 1 >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
+            validated = validator is not None and ((epoch + 1) % validate_every == 0 or last)
+            if validated:
+                assert validator is not None
+                metrics.update(_run_validator(validator, model, rank, world))
             metrics["samples_per_s"] = count * world / max(seconds, 1e-9)
             history.append(metrics)
             epoch += 1
-            best.update(epoch, metrics, model)
+            best.update(epoch, metrics, model, validated)
             stopped = config.patience is not None and best.epochs_since(epoch) >= config.patience
             if writer is not None:
                 for key, value in metrics.items():
