@@ -25,3 +25,6 @@ variants:
   # (kettle_clearance_2026-12-22 section 4); every 25 epochs (~1.1k steps) the skills replay each subtask of the
   # dataset's last 10 episodes from its recorded start
   extract_cl_subtasks_parts3_no_qvel_12k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
+  # picked by replay over 18k steps: at 12k the replay was still improving (its last validation was its best); this
+  # one continues the 12k run's checkpoints (copied into its run folder: max_steps is not in their fingerprint)
+  extract_cl_subtasks_parts3_no_qvel_18k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
