@@ -461,8 +461,8 @@ def test_select_by_replay_keeps_the_epoch_whose_skills_miss_the_fewest_subtasks(
 
     config_path = tmp_path / "tiny.yaml"
     # 90 steps: the microwave, the first subtask of these episodes, is done in each
-    config_path.write_text(TINY_CONFIG.replace("max_steps: 60", "max_steps: 90") + "variants:\n"
-                           "  picked: {base: extract, select_by: {replay_episodes: 2, every_epochs: 1}, pretrain: {epochs: 2}}\n")
+    picked = "{base: extract, select_by: {replay_episodes: 2, every_epochs: 1}, pretrain: {epochs: 2}}"
+    config_path.write_text(TINY_CONFIG.replace("max_steps: 60", "max_steps: 90") + f"variants:\n  picked: {picked}\n")
     config = load_config(config_path)
     cache = tmp_path / "cache"
     cache.mkdir()
