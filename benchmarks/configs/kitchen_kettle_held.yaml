@@ -28,3 +28,5 @@ variants:
   # picked by replay over 18k steps: at 12k the replay was still improving (its last validation was its best); this
   # one continues the 12k run's checkpoints (copied into its run folder: max_steps is not in their fingerprint)
   extract_cl_subtasks_parts3_no_qvel_18k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
+  # RL on that library, as ..._auto_alpha_d
+  extract_cl_subtasks_parts3_no_qvel_18k_replay_picked_auto_alpha_d: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05}}
