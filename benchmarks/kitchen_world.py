@@ -150,7 +150,8 @@ def _expert_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_oracle(args: argparse.Namespace) -> dict[str, Any]:
     from sb3_extract.envs.kitchen import TARGET_TASKS
 
-    jobs = [(TARGET_TASKS, args.seed_base + s, args.max_steps, 0.0, _expert_kwargs(args)) for s in range(args.seeds)]
+    expert = _expert_kwargs(args)
+    jobs = [(TARGET_TASKS, args.seed_base + s, args.max_steps, 0.0, expert) for s in range(args.seeds)]
     start = time.time()
     out = summarise_profiles(_map(jobs, args.workers), TARGET_TASKS)
     out["seconds"] = time.time() - start
@@ -161,9 +162,10 @@ def cmd_subtasks(args: argparse.Namespace) -> dict[str, Any]:
     from sb3_extract.envs.kitchen import ALL_SUBTASKS
 
     out: dict[str, Any] = {}
+    expert = _expert_kwargs(args)
     start = time.time()
     for task in ALL_SUBTASKS:
-        jobs = [((task,), 10_000 + s, 200, 0.03, _expert_kwargs(args)) for s in range(args.seeds)]
+        jobs = [((task,), 10_000 + s, 200, 0.03, expert) for s in range(args.seeds)]
         out[task] = summarise_profiles(_map(jobs, args.workers), (task,))
         print(task, json.dumps({k: out[task][k] for k in ("all_done", "first_done_median", "limit_hit_share")}), flush=True)
     out["seconds"] = time.time() - start

@@ -270,19 +270,19 @@ def _run_validator(validator: Validator, model: SkillModel, rank: int, world: in
 class _BestModel:
     """The weights of the epoch with the lowest ``metric`` seen so far (kept on the CPU, saved with checkpoints)."""
 
-    def __init__(self, metric: str | None, sparse: bool = False) -> None:
+    def __init__(self, metric: str | None) -> None:
         self.metric = metric
-        self.sparse = sparse  # the metric may come from a validator that does not run every epoch
         self.value: float | None = None
         self.epoch: int | None = None
         self.weights: dict[str, th.Tensor] | None = None
 
-    def update(self, epoch: int, metrics: dict[str, float], model: nn.Module, validated: bool = True) -> None:
+    def update(self, epoch: int, metrics: dict[str, float], model: nn.Module, complete: bool = True) -> None:
+        """``complete``: every metric was computed this epoch (False: a validator that did not run this epoch)."""
         if self.metric is None:
             return
         if self.metric not in metrics:
-            if self.sparse and not validated:
-                return  # the validator did not run this epoch
+            if not complete:
+                return
             available = sorted(k for k in metrics if k.startswith("val/"))
             raise ValueError(f"best_metric {self.metric!r} is not a validation metric; available: {available}")
         value = float(metrics[self.metric])
@@ -350,7 +350,7 @@ def train_skill_model(
     optimizer = th.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
 
     start_epoch, step, history = 0, 0, []
-    best = _BestModel(config.best_metric, sparse=validator is not None)
+    best = _BestModel(config.best_metric)
     stopped = False  # early stopping (patience) ended the run
     state = load_latest_checkpoint(out, fingerprint) if resume else None
     if state is not None:
@@ -430,14 +430,15 @@ def train_skill_model(
             if val_loader is not None:
                 metrics.update({f"val/{k}": v for k, v in evaluate(model, val_loader, device, world, config.seed).items()})
             last = epoch + 1 >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
-            validated = validator is not None and ((epoch + 1) % validate_every == 0 or last)
-            if validated:
-                assert validator is not None
-                metrics.update(_run_validator(validator, model, rank, world))
+            complete = True
+            if validator is not None:
+                complete = (epoch + 1) % validate_every == 0 or last
+                if complete:
+                    metrics.update(_run_validator(validator, model, rank, world))
             metrics["samples_per_s"] = count * world / max(seconds, 1e-9)
             history.append(metrics)
             epoch += 1
-            best.update(epoch, metrics, model, validated)
+            best.update(epoch, metrics, model, complete)
             stopped = config.patience is not None and best.epochs_since(epoch) >= config.patience
             if writer is not None:
                 for key, value in metrics.items():
@@ -446,7 +447,7 @@ def train_skill_model(
                 writer.add_scalar("time/samples_per_s", metrics["samples_per_s"], step)
                 writer.flush()
             bar.set_postfix(loss=f"{metrics['train/total']:.4f}", epoch=epoch)
-            finished = stopped or epoch >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
+            finished = stopped or last
             if epoch % config.checkpoint_interval == 0 or finished:
                 if rank == 0:
                     save_checkpoint(
