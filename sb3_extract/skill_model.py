@@ -109,6 +109,12 @@ class SkillArchitecture:
     the kitchen, ``[9, ..., 17]`` hides the robot's joint velocities: under velocity control they reveal the previous
     action, which a decoder trained on recorded states can copy instead of reading ``z`` (the copycat problem of
     behaviour cloning from observation histories)."""
+    decoder_obs_noise: float = 0.0
+    """Closed loop with a vector observation: the standard deviation of Gaussian noise added to the observations the
+    decoder sees in training (in the observation's units; never at execution, nor to the priors' inputs). A decoder
+    fitted to the recorded states alone can come to rely on details of them that the states its own actions reach do
+    not share; the noise asks it to act alike on nearby states (input-noise regularisation of behaviour cloning). 0:
+    none."""
     prior_obs_exclude: tuple[int, ...] = ()
     """With a vector observation: the indices of it that the two priors (and so the RL policy, which starts as a copy
     of them) do not see (empty: all of it). For the kitchen, ``[9, ..., 17]`` hides the robot's joint velocities, from
@@ -125,6 +131,11 @@ class SkillArchitecture:
         exclude = self.decoder_obs_exclude
         if exclude and self.decoder != "closed_loop":
             raise ValueError(f"{name}.decoder_obs_exclude only applies to decoder='closed_loop' (an open-loop decoder "
+                             "sees no observation); drop it or set decoder: closed_loop")
+        if not 0.0 <= self.decoder_obs_noise < float("inf"):
+            raise ValueError(f"{name}.decoder_obs_noise must be a finite std >= 0, got {self.decoder_obs_noise}")
+        if self.decoder_obs_noise and self.decoder != "closed_loop":
+            raise ValueError(f"{name}.decoder_obs_noise only applies to decoder='closed_loop' (an open-loop decoder "
                              "sees no observation); drop it or set decoder: closed_loop")
         for key in ("z_dim", "hidden_dim", "prior_hidden_dim", "prior_layers", "image_features_dim", "max_len"):
             if int(getattr(self, key)) < 1:
@@ -172,6 +183,9 @@ class SkillModelConfig(SkillArchitecture):
             raise ValueError(f"SkillModelConfig.cond_dim must be >= 0, got {self.cond_dim}")
         if self.arg_bound is not None and not self.arg_bound > 0:
             raise ValueError(f"SkillModelConfig.arg_bound must be > 0 or None, got {self.arg_bound}")
+        if self.decoder_obs_noise and (self.obs_spec.get("type") != "vector" or len(self.obs_spec["shape"]) != 1):
+            raise ValueError(f"SkillModelConfig.decoder_obs_noise needs a flat vector observation, got the spec "
+                             f"{self.obs_spec}; add noise to image or dict observations in the data instead")
         for key in ("decoder_obs_exclude", "prior_obs_exclude"):
             exclude = getattr(self, key)
             if not exclude:
@@ -574,7 +588,10 @@ class SkillModel(nn.Module):
         u = mean + log_std.exp() * th.randn_like(mean)  # reparameterised sample
         teacher = actions if self.config.decoder_training == "teacher_forcing" else None
         z = self.config.squash(u)
-        pred_actions, pred_progress = self.decoder(z, skill, actions.shape[1], cond, teacher, batch.get("step_obs"),
+        step_obs = batch.get("step_obs")
+        if self.training and self.config.decoder_obs_noise and step_obs is not None:
+            step_obs = step_obs + self.config.decoder_obs_noise * th.randn_like(step_obs)
+        pred_actions, pred_progress = self.decoder(z, skill, actions.shape[1], cond, teacher, step_obs,
                                                    batch.get("prev_action"))
 
         recon = (((pred_actions - actions) ** 2).sum(-1) * mask).sum() / n_valid

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -11,7 +12,8 @@ from sb3_extract.offline.cluster import Segment, SkillClusterer
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
 from sb3_extract.offline.pretrain import PretrainConfig, build_windows, pretrain_library
 from sb3_extract.offline.segments import SkillWindows, obs_spec_for, segments_to_array
-from sb3_extract.offline.training import split_segments
+from sb3_extract.offline.training import _loader, evaluate, split_segments
+from sb3_extract.skill_model import SkillModel
 from sb3_extract.testing import PointGoalEnv
 from sb3_extract.wrapper import SkillEnvWrapper
 
@@ -106,6 +108,21 @@ def test_closed_loop_library_pretrains_and_runs_in_wrapper(tmp_path, exclude, pr
     env.reset(seed=0)
     _, _, _, _, info = env.step({"skill": 1, "arg": np.zeros(loaded.z_dim, dtype=np.float32)})
     assert 1 <= info["skill_steps"] <= loaded.max_skill_len
+
+
+def test_decoder_obs_noise_trains_the_library_and_stays_out_of_its_validation(tmp_path):
+    dataset = make_dataset(n_traj=8, length=20)
+    extraction = extract(dataset)
+    config = tiny_config(epochs=2, val_fraction=0.25, decoder="closed_loop", decoder_obs_noise=0.3)
+    library = pretrain_library(dataset, extraction, config, tmp_path / "run")
+    assert SkillLibrary.load(tmp_path / "run" / "library").config.decoder_obs_noise == 0.3
+    clean = SkillModel(dataclasses.replace(library.config, decoder_obs_noise=0.0))
+    clean.load_state_dict(library.model.state_dict())
+    _, val = build_windows(dataset, segments_to_array(extraction.segments), library.config, config, None)
+    val.set_epoch(0)
+    loader, _ = _loader(val, 4, False, 0, 0, 1, 0)
+    library.model.train()  # as the training loop leaves it: evaluate() itself must switch the noise off
+    assert evaluate(library.model, loader, th.device("cpu"), 1, 0) == evaluate(clean, loader, th.device("cpu"), 1, 0)
 
 
 def test_frame_stack_repeats_first_frame_and_keeps_labels():

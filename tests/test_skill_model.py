@@ -294,6 +294,41 @@ def test_decoder_obs_exclude_validation_and_round_trip():
                          decoder_obs_exclude=[0])
 
 
+def test_decoder_obs_noise_perturbs_only_the_decoders_training_inputs():
+    noisy, clean = make_model(decoder="closed_loop", decoder_obs_noise=0.5), make_model(decoder="closed_loop")
+    assert set(noisy.state_dict()) == set(clean.state_dict())  # same weights: the noise is training-only
+    noisy.load_state_dict(clean.state_dict())
+    batch = {**make_batch(), "step_obs": th.randn(3, 6, 4)}
+
+    def losses(model):
+        th.manual_seed(1)  # the same encoder sample for both models
+        return model.loss(batch)
+
+    trained_noisy, trained_clean = losses(noisy), losses(clean)
+    assert not th.allclose(trained_noisy["recon"], trained_clean["recon"])  # the decoder saw other states
+    for key in ("skill_prior", "arg_prior", "kl"):  # the priors and the encoder did not
+        assert th.equal(trained_noisy[key], trained_clean[key])
+    noisy.eval()
+    clean.eval()
+    assert th.equal(losses(noisy)["recon"], losses(clean)["recon"])  # evaluation: no noise
+    z, skill = th.randn(3, 2), th.tensor([0, 1, 2])
+    assert th.equal(noisy.decoder(z, skill, 6, step_obs=batch["step_obs"])[0],
+                    clean.decoder(z, skill, 6, step_obs=batch["step_obs"])[0])  # execution: no noise
+
+
+def test_decoder_obs_noise_validation_and_round_trip():
+    config = SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder="closed_loop", decoder_obs_noise=0.02)
+    assert SkillModelConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    with pytest.raises(ValueError, match="closed_loop"):
+        SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder_obs_noise=0.02)
+    for bad in (-0.1, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="finite std"):
+            SkillModelConfig(action_dim=2, obs_spec=SPEC, decoder="closed_loop", decoder_obs_noise=bad)
+    with pytest.raises(ValueError, match="flat vector"):
+        SkillModelConfig(action_dim=2, obs_spec={"type": "image", "shape": [3, 8, 8]}, decoder="closed_loop",
+                         decoder_obs_noise=0.02)
+
+
 def test_priors_do_not_see_the_excluded_observation_and_keep_their_weight_names():
     model = make_model(prior_obs_exclude=[1, 3])
     assert set(model.state_dict()) == set(make_model().state_dict())  # same names: old libraries still load

@@ -28,5 +28,10 @@ variants:
   # picked by replay over 18k steps: at 12k the replay was still improving (its last validation was its best); this
   # one continues the 12k run's checkpoints (copied into its run folder: max_steps is not in their fingerprint)
   extract_cl_subtasks_parts3_no_qvel_18k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
+  # the same run continued to 36k steps (the 18k run's checkpoints copied into its folder), still picked by replay
+  extract_cl_subtasks_parts3_no_qvel_36k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 36000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
+  # as ..._12k_replay_picked, the decoder trained on states with Gaussian noise of std 0.02 (the replay's states
+  # leave the recorded ones by 0.01-0.03 per robot joint within a skill)
+  extract_cl_subtasks_parts3_no_qvel_12k_replay_picked_obs_noise: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_noise: 0.02, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
   # RL on that library, as ..._auto_alpha_d
   extract_cl_subtasks_parts3_no_qvel_18k_replay_picked_auto_alpha_d: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05}}

@@ -49,8 +49,8 @@ from sb3_extract.skill_model import SkillArchitecture, SkillModel, SkillModelCon
 
 #: architecture fields added after the 0.1 flat form, with their defaults (left out of :meth:`PretrainConfig.to_dict`
 #: at those values)
-ADDED_AFTER_0_1: dict[str, Any] = {"decoder_obs_exclude": (), "prior_kl_weight": 0.0, "prior_obs_exclude": (),
-                                   "start_from_previous_action": False}
+ADDED_AFTER_0_1: dict[str, Any] = {"decoder_obs_exclude": (), "decoder_obs_noise": 0.0, "prior_kl_weight": 0.0,
+                                   "prior_obs_exclude": (), "start_from_previous_action": False}
 
 logger = logging.getLogger(__name__)
 

@@ -236,7 +236,9 @@ def _mean_losses(sums: dict[str, Any], count: float, device: th.device, world: i
 @th.no_grad()
 def evaluate(model: SkillModel, loader: DataLoader, device: th.device, world: int, seed: int) -> dict[str, float]:
     """Mean validation losses and ``rollout_recon`` (:meth:`SkillModel.rollout_error`, the error of the skills as
-    executed); the VAE noise uses a fixed seed and leaves the training RNG stream untouched."""
+    executed); the VAE noise uses a fixed seed and leaves the training RNG stream untouched. Runs in eval mode (no
+    ``decoder_obs_noise``); the training loop sets train mode again at each epoch's start."""
+    model.eval()
     sums: dict[str, Any] = {}
     count = 0.0
     devices = [device] if device.type == "cuda" else []
