@@ -7,13 +7,13 @@ import torch as th
 from _offline_data import TINY, extract, make_dataset, tiny_config
 
 from sb3_extract.library import SkillLibrary
-from sb3_extract.offline.checkpoints import list_checkpoints
+from sb3_extract.offline.checkpoints import list_checkpoints, run_fingerprint
 from sb3_extract.offline.cluster import Segment, SkillClusterer
 from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
 from sb3_extract.offline.pretrain import PretrainConfig, build_windows, pretrain_library
 from sb3_extract.offline.segments import SkillWindows, obs_spec_for, segments_to_array
 from sb3_extract.offline.training import _loader, evaluate, split_segments
-from sb3_extract.skill_model import SkillModel
+from sb3_extract.skill_model import SkillModel, SkillModelConfig
 from sb3_extract.testing import PointGoalEnv
 from sb3_extract.wrapper import SkillEnvWrapper
 
@@ -288,10 +288,11 @@ def test_image_and_language_priors(tmp_path):
     assert loaded.obs_spec["keys"]["language"]["shape"] == [3] and loaded.config.cond_dim == 3
 
 
-def test_resume_after_interruption_loses_no_epoch(tmp_path):
+@pytest.mark.parametrize("ema_decay", [None, 0.5])
+def test_resume_after_interruption_loses_no_epoch(tmp_path, ema_decay):
     dataset = make_dataset(n_traj=5, length=20)
     extraction = extract(dataset)
-    config = tiny_config(epochs=4)
+    config = tiny_config(epochs=4, ema_decay=ema_decay)
     reference = pretrain_library(dataset, extraction, config, tmp_path / "full")
 
     def interrupt(epoch, metrics):
@@ -316,6 +317,7 @@ def test_resume_after_interruption_loses_no_epoch(tmp_path):
     assert [h["epoch"] for h in history] == [1, 2, 3, 4]
     for mine, theirs in zip(history, full_history, strict=True):
         assert mine["train/total"] == pytest.approx(theirs["train/total"], rel=1e-5)
+        assert mine["val/rollout_recon"] == pytest.approx(theirs["val/rollout_recon"], rel=1e-5)  # the average too
     # same RNG stream, same data order: identical weights to the uninterrupted run
     for key, value in reference.model.state_dict().items():
         th.testing.assert_close(resumed.model.state_dict()[key], value)
@@ -323,6 +325,48 @@ def test_resume_after_interruption_loses_no_epoch(tmp_path):
     # a checkpoint of another configuration is not silently resumed
     with pytest.raises(ValueError, match="fingerprint"):
         pretrain_library(dataset, extraction, tiny_config(epochs=5, z_dim=3), tmp_path / "cut", resume=True)
+    with pytest.raises(ValueError, match="fingerprint"):  # nor one with or without a weight average
+        pretrain_library(dataset, extraction, tiny_config(epochs=5, ema_decay=0.9 if ema_decay is None else None),
+                         tmp_path / "cut", resume=True)
+
+
+def test_ema_validates_picks_and_saves_the_average_of_the_weights(tmp_path):
+    dataset = make_dataset(n_traj=8, length=20)
+    extraction = extract(dataset)
+
+    def train(steps, **overrides):
+        config = tiny_config(epochs=5, max_steps=steps, val_fraction=0.25, best_metric=None, **overrides)
+        library = pretrain_library(dataset, extraction, config, tmp_path / f"run_{steps}_{len(overrides)}")
+        return library, config
+
+    after_one, after_two = train(1)[0].model.state_dict(), train(2)[0].model.state_dict()
+    library, config = train(2, ema_decay=0.25)
+    for name, value in library.model.state_dict().items():  # w_ema = d w_1 + (1 - d) w_2 (the first step copies)
+        th.testing.assert_close(value, 0.25 * after_one[name] + 0.75 * after_two[name], rtol=1e-5, atol=1e-6)
+    assert any(not th.allclose(library.model.state_dict()[k], after_two[k]) for k in after_two)
+    # what was validated is what was saved
+    history = json.loads((tmp_path / "run_2_1" / "history.json").read_text())
+    _, val = build_windows(dataset, segments_to_array(extraction.segments), library.config, config, None)
+    val.set_epoch(0)
+    loader, _ = _loader(val, config.batch_size, False, 0, 0, 1, 0)
+    assert history[-1]["val/rollout_recon"] == pytest.approx(
+        evaluate(library.model, loader, th.device("cpu"), 1, config.seed)["rollout_recon"], rel=1e-5)
+    with pytest.raises(ValueError, match="ema_decay"):
+        tiny_config(ema_decay=1.0)
+
+
+def test_a_setting_added_later_keeps_the_fingerprint_at_its_default():
+    segments = np.array([[0, 0, 5, 1]])
+    config = tiny_config(decoder="closed_loop")
+    model_config = SkillModelConfig(action_dim=2, obs_spec={"type": "vector", "shape": [4]}, decoder="closed_loop")
+
+    class WrittenBefore:  # the model config of a run checkpointed before decoder_obs_noise existed
+        def to_dict(self):
+            return {k: v for k, v in model_config.to_dict().items() if k != "decoder_obs_noise"}
+
+    assert run_fingerprint(segments, model_config, config) == run_fingerprint(segments, WrittenBefore(), config)
+    noisy = dataclasses.replace(model_config, decoder_obs_noise=0.02)
+    assert run_fingerprint(segments, noisy, config) != run_fingerprint(segments, model_config, config)
 
 
 def test_keyboard_interrupt_mid_epoch_resumes_from_last_finished_epoch(tmp_path, monkeypatch):

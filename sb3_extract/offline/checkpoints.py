@@ -39,6 +39,9 @@ __all__ = [
 CHECKPOINT_FORMAT = "sb3-extract-train-checkpoint"
 CHECKPOINT_DIR = "checkpoints"
 _CHECKPOINT_RE = re.compile(r"^epoch_(\d+)\.pt$")
+# settings added after runs were checkpointed, with their defaults: left out of the fingerprint at those values, so
+# that a run checkpointed before they existed still resumes
+_ADDED_AFTER_FINGERPRINTS: dict[str, Any] = {"decoder_obs_noise": 0.0}
 # fields that may change between an interrupted run and its resumption
 _RESUMABLE_FIELDS = {
     "epochs",
@@ -118,7 +121,9 @@ def run_fingerprint(segments: np.ndarray, model_config: Any, config: Any, extra:
     digest = hashlib.sha256()
     digest.update(np.ascontiguousarray(segments, dtype=np.int64).tobytes())
     train = {k: v for k, v in config.to_dict().items() if k not in _RESUMABLE_FIELDS}
-    payload = {"model": model_config.to_dict(), "train": train, "extra": jsonable(extra)}
+    model = {k: v for k, v in model_config.to_dict().items()
+             if k not in _ADDED_AFTER_FINGERPRINTS or v != _ADDED_AFTER_FINGERPRINTS[k]}
+    payload = {"model": model, "train": train, "extra": jsonable(extra)}
     digest.update(json.dumps(payload, sort_keys=True, default=str).encode())
     return digest.hexdigest()
 

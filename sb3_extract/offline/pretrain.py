@@ -100,9 +100,10 @@ class PretrainConfig(TrainConfig):
 
     def to_dict(self) -> dict[str, Any]:
         """The flat form: every field, the architecture's at the top level (as YAML files, flags and runs store it).
-        Fields added after 0.1 (:data:`ADDED_AFTER_0_1`) appear only when they differ from their default, so an
+        Fields added after 0.1 (:data:`ADDED_AFTER_0_1`, :data:`~sb3_extract.offline.training.TRAIN_FIELDS_ADDED_LATER`)
+        appear only when they differ from their default, so an
         unchanged config keeps its stored form and the cache keys made from it."""
-        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "model"}
+        data = {k: v for k, v in TrainConfig.to_dict(self).items() if k != "model"}
         arch = {k: v for k, v in dataclasses.asdict(self.model).items()
                 if k not in ADDED_AFTER_0_1 or v != ADDED_AFTER_0_1[k]}
         return {**arch, **data}

@@ -47,6 +47,10 @@ from sb3_extract.skill_model import SkillModel
 
 logger = logging.getLogger(__name__)
 
+#: :class:`TrainConfig` fields added after its stored form was fixed, with their defaults (left out of
+#: :meth:`TrainConfig.to_dict` at those values)
+TRAIN_FIELDS_ADDED_LATER: dict[str, Any] = {"ema_decay": None}
+
 __all__ = ["TrainConfig", "TrainResult", "Validator", "split_segments", "train_skill_model", "trainable_copy"]
 
 #: A validation of the user's own: ``validator(model) -> {name: value}``, logged as ``val/<name>`` (lower is better
@@ -94,6 +98,11 @@ class TrainConfig:
     mean, i.e. what the skills execute (:meth:`~sb3_extract.skill_model.SkillModel.rollout_error`)."""
     patience: int | None = None
     """Stop when ``best_metric`` has not improved for this many epochs (None: run all epochs / ``max_steps``)."""
+    ema_decay: float | None = None
+    """Keep an exponential moving average of the weights, ``w_ema <- d w_ema + (1 - d) w`` after every gradient step
+    (``d`` = this value; the first step copies ``w``), and validate, pick the best epoch and save that average instead
+    of the raw weights: it smooths the step-to-step noise of SGD out of what the skills execute. None: the raw
+    weights (the authors')."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "checkpoint_interval", "keep_checkpoints", "log_interval"):
@@ -109,11 +118,16 @@ class TrainConfig:
             raise ValueError(f"num_workers must be >= 0, got {self.num_workers}")
         if self.best_metric is not None and not self.best_metric.startswith("val/"):
             raise ValueError(f"best_metric must be a validation metric 'val/<name>' or None, got {self.best_metric!r}")
+        if self.ema_decay is not None and not 0.0 < self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in (0, 1) or None, got {self.ema_decay}")
         if self.patience is not None and (self.patience < 1 or self.best_metric is None):
             raise ValueError(f"patience must be >= 1 and needs a best_metric, got {self.patience} / {self.best_metric}")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """Every field, except those added later (:data:`TRAIN_FIELDS_ADDED_LATER`) at their defaults: an unchanged
+        config keeps its stored form, and the cache keys and checkpoint fingerprints made from it."""
+        return {k: v for k, v in dataclasses.asdict(self).items()
+                if k not in TRAIN_FIELDS_ADDED_LATER or v != TRAIN_FIELDS_ADDED_LATER[k]}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Any:
@@ -350,6 +364,11 @@ def train_skill_model(
             ddp_kwargs["device_ids"] = [device.index]
         module = nn.parallel.DistributedDataParallel(module, **ddp_kwargs)
     optimizer = th.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    ema = None
+    if config.ema_decay is not None:
+        ema = th.optim.swa_utils.AveragedModel(model, multi_avg_fn=th.optim.swa_utils.get_ema_multi_avg_fn(config.ema_decay))
+    # what is validated, picked and saved: the average where there is one
+    averaged: SkillModel = model if ema is None else ema.module
 
     start_epoch, step, history = 0, 0, []
     best = _BestModel(config.best_metric)
@@ -358,6 +377,8 @@ def train_skill_model(
     if state is not None:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
+        if ema is not None:  # ema_decay is in the fingerprint: a checkpoint of this run holds the average
+            ema.load_state_dict(state["ema"])
         start_epoch, step, history = int(state["epoch"]), int(state["step"]), list(state["history"])
         best.load(state.get("best"))
         stopped = bool(state.get("stopped", False))
@@ -413,6 +434,8 @@ def train_skill_model(
                 if config.max_grad_norm is not None:
                     nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm)
                 optimizer.step()
+                if ema is not None:
+                    ema.update_parameters(model)
                 size = float(batch["skill"].shape[0])
                 for key, value in losses.items():  # kept on the device: no host sync per step
                     sums[key] = sums.get(key, 0.0) + value.detach() * size
@@ -430,17 +453,17 @@ def train_skill_model(
             metrics: dict[str, float] = {"epoch": float(epoch + 1), "step": float(step)}
             metrics.update({f"train/{k}": v for k, v in _mean_losses(sums, count, device, world).items()})
             if val_loader is not None:
-                metrics.update({f"val/{k}": v for k, v in evaluate(model, val_loader, device, world, config.seed).items()})
+                metrics.update({f"val/{k}": v for k, v in evaluate(averaged, val_loader, device, world, config.seed).items()})
             last = epoch + 1 >= config.epochs or (config.max_steps is not None and step >= config.max_steps)
             complete = True
             if validator is not None:
                 complete = (epoch + 1) % validate_every == 0 or last
                 if complete:
-                    metrics.update(_run_validator(validator, model, rank, world))
+                    metrics.update(_run_validator(validator, averaged, rank, world))
             metrics["samples_per_s"] = count * world / max(seconds, 1e-9)
             history.append(metrics)
             epoch += 1
-            best.update(epoch, metrics, model, complete)
+            best.update(epoch, metrics, averaged, complete)
             stopped = config.patience is not None and best.epochs_since(epoch) >= config.patience
             if writer is not None:
                 for key, value in metrics.items():
@@ -461,6 +484,7 @@ def train_skill_model(
                             "step": step,
                             "model": model.state_dict(),
                             "optimizer": optimizer.state_dict(),
+                            "ema": None if ema is None else ema.state_dict(),
                             "torch_rng": th.get_rng_state(),
                             "cuda_rng": th.cuda.get_rng_state(device) if device.type == "cuda" else None,
                             "history": history,
@@ -480,6 +504,8 @@ def train_skill_model(
         bar.close()
         if writer is not None:
             writer.close()
+    if ema is not None:
+        model.load_state_dict(ema.module.state_dict())
     best.restore(model)
     return TrainResult(
         history=history,
