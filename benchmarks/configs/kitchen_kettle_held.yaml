@@ -33,5 +33,7 @@ variants:
   # as ..._12k_replay_picked, the decoder trained on states with Gaussian noise of std 0.02 (the replay's states
   # leave the recorded ones by 0.01-0.03 per robot joint within a skill)
   extract_cl_subtasks_parts3_no_qvel_12k_replay_picked_obs_noise: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_noise: 0.02, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
+  # as ..._12k_replay_picked, validating and saving a moving average of the weights (decay 0.999: ~1,000 steps)
+  extract_cl_subtasks_parts3_no_qvel_12k_replay_picked_ema: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, ema_decay: 0.999, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
   # RL on that library, as ..._auto_alpha_d
   extract_cl_subtasks_parts3_no_qvel_18k_replay_picked_auto_alpha_d: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05}}
