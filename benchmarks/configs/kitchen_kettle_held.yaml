@@ -17,6 +17,9 @@ variants:
   # alpha_d tuned toward a skill KL of 0.05 per skill (about 1 nat of true KL over the 21 skills): at 60k the
   # actor_30k run had collapsed onto one skill (pi 1.0 on a skill of prior 0.004 at every decision, return 0.0)
   extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05}}
+  # as ..._auto_alpha_d with 0.95 per decision: a skill that does nothing costs (1 - gamma) V, 0.02 at gamma 0.99
+  # (V ~ 2 after two subtasks), less than the critics' errors, which let seed 2 fall from 4.0 at 150k to 2.0 at 300k
+  extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95}}
   # the same with a lower skill-KL target: seed 1 of the 0.05 run stayed at 2.0 through 150k, looping on a skill of
   # prior 0.01-0.02 that its critics overvalued; a target of 0.02 holds the policy closer to the priors
   extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_kl02: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.02}}
