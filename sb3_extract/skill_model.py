@@ -114,7 +114,8 @@ class SkillArchitecture:
     decoder sees in training (in the observation's units; never at execution, nor to the priors' inputs). A decoder
     fitted to the recorded states alone can come to rely on details of them that the states its own actions reach do
     not share; the noise asks it to act alike on nearby states (input-noise regularisation of behaviour cloning). 0:
-    none."""
+    none. On the kitchen, 0.02 made the skills worse: they completed 48 % of the subtasks the recorded actions complete
+    from the same starts instead of 70 % (``docs/benchmarks.md``, item 20)."""
     prior_obs_exclude: tuple[int, ...] = ()
     """With a vector observation: the indices of it that the two priors (and so the RL policy, which starts as a copy
     of them) do not see (empty: all of it). For the kitchen, ``[9, ..., 17]`` hides the robot's joint velocities, from

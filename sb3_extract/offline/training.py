@@ -102,7 +102,8 @@ class TrainConfig:
     """Keep an exponential moving average of the weights, ``w_ema <- d w_ema + (1 - d) w`` after every gradient step
     (``d`` = this value; the first step copies ``w``), and validate, pick the best epoch and save that average instead
     of the raw weights: it smooths the step-to-step noise of SGD out of what the skills execute. None: the raw
-    weights (the authors')."""
+    weights (the authors'). On the kitchen, 0.999 reached the raw run's best replay sooner (7.7k steps instead of 12k)
+    and replayed as well, not better (``docs/benchmarks.md``, item 20)."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "checkpoint_interval", "keep_checkpoints", "log_interval"):
