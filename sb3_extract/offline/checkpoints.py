@@ -116,13 +116,18 @@ def load_latest_checkpoint(out_dir: Path, fingerprint: str) -> dict[str, Any] | 
     return None
 
 
+def without_defaults(data: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    """``data`` less the keys of ``defaults`` whose value equals their default there (settings added later stay out
+    of stored forms, keys and fingerprints until they are set)."""
+    return {k: v for k, v in data.items() if k not in defaults or v != defaults[k]}
+
+
 def run_fingerprint(segments: np.ndarray, model_config: Any, config: Any, extra: Any = None) -> str:
     """Hash of everything a resumed run must share with the interrupted one (data, model, optimisation)."""
     digest = hashlib.sha256()
     digest.update(np.ascontiguousarray(segments, dtype=np.int64).tobytes())
     train = {k: v for k, v in config.to_dict().items() if k not in _RESUMABLE_FIELDS}
-    model = {k: v for k, v in model_config.to_dict().items()
-             if k not in _ADDED_AFTER_FINGERPRINTS or v != _ADDED_AFTER_FINGERPRINTS[k]}
+    model = without_defaults(model_config.to_dict(), _ADDED_AFTER_FINGERPRINTS)
     payload = {"model": model, "train": train, "extra": jsonable(extra)}
     digest.update(json.dumps(payload, sort_keys=True, default=str).encode())
     return digest.hexdigest()

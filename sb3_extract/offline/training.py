@@ -40,6 +40,7 @@ from sb3_extract.offline.checkpoints import (
     CHECKPOINT_FORMAT,
     load_latest_checkpoint,
     save_checkpoint,
+    without_defaults,
     write_json,
 )
 from sb3_extract.offline.segments import SkillWindows, batch_to
@@ -127,8 +128,7 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         """Every field, except those added later (:data:`TRAIN_FIELDS_ADDED_LATER`) at their defaults: an unchanged
         config keeps its stored form, and the cache keys and checkpoint fingerprints made from it."""
-        return {k: v for k, v in dataclasses.asdict(self).items()
-                if k not in TRAIN_FIELDS_ADDED_LATER or v != TRAIN_FIELDS_ADDED_LATER[k]}
+        return without_defaults(dataclasses.asdict(self), TRAIN_FIELDS_ADDED_LATER)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Any:
