@@ -33,6 +33,9 @@ variants:
   extract_cl_subtasks_parts3_no_qvel_18k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
   # the same run continued to 36k steps (the 18k run's checkpoints copied into its folder), still picked by replay
   extract_cl_subtasks_parts3_no_qvel_36k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 36000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
+  # as ..._18k_replay_picked, each check replaying the dataset's last 40 episodes instead of 10: with 10 (~38
+  # subtasks) the validation's standard error (~7 points) is as large as the differences between the checked epochs
+  extract_cl_subtasks_parts3_no_qvel_18k_replay_picked_val40: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 40, every_epochs: 25}}
   # as ..._12k_replay_picked, the decoder trained on states with Gaussian noise of std 0.02 (the replay's states
   # leave the recorded ones by 0.01-0.03 per robot joint within a skill)
   extract_cl_subtasks_parts3_no_qvel_12k_replay_picked_obs_noise: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_noise: 0.02, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
