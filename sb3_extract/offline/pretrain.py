@@ -45,7 +45,7 @@ from sb3_extract.offline.checkpoints import (
     write_json,
 )
 from sb3_extract.offline.segments import SkillWindows, check_segments, obs_spec_for, segments_to_array
-from sb3_extract.offline.training import TRAIN_FIELDS_ADDED_LATER, TrainConfig, _dist_info, split_segments, train_skill_model
+from sb3_extract.offline.training import TrainConfig, _dist_info, split_segments, train_skill_model
 from sb3_extract.skill_model import SkillArchitecture, SkillModel, SkillModelConfig
 
 #: architecture fields added after the 0.1 flat form, with their defaults (left out of :meth:`PretrainConfig.to_dict`
@@ -104,8 +104,7 @@ class PretrainConfig(TrainConfig):
         Fields added after 0.1 (:data:`ADDED_AFTER_0_1`, :data:`~sb3_extract.offline.training.TRAIN_FIELDS_ADDED_LATER`)
         appear only when they differ from their default, so an
         unchanged config keeps its stored form and the cache keys made from it."""
-        train = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "model"}
-        data = without_defaults(train, TRAIN_FIELDS_ADDED_LATER)
+        data = {k: v for k, v in TrainConfig.to_dict(self).items() if k != "model"}
         arch = without_defaults(dataclasses.asdict(self.model), ADDED_AFTER_0_1)
         return {**arch, **data}
 
