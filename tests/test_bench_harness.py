@@ -522,7 +522,7 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     monkeypatch.setattr(kitchen_data, "generate_kitchen_dataset", fake_generate)
     monkeypatch.setattr(kitchen_data, "load_kitchen_dataset", lambda path: None)
     config = {"dataset": {"episodes": 3, "seed": 0, "workers": 1, "max_steps": 60, "retreat_turn": 0.0,
-                          "short_retreats": 0.0, "held_handovers": 0.0}}
+                          "short_retreats": 0.0, "held_handovers": 0.0, "finish_last_plan": False}}
     (tmp_path / "dataset_e3_s0").mkdir()  # a stale cache under the old key
     first = prepare_dataset(tmp_path, config, None)
     assert made == [first] and first.name.startswith("dataset_e3_s0_g")
@@ -543,6 +543,8 @@ def test_dataset_cache_knows_the_generator(tmp_path, monkeypatch):
     assert prepare_dataset(tmp_path, held, None) not in made[:-1] and settings[-1]["held_handovers"] == 0.25
     kettle = {"dataset": {**config["dataset"], "held_handovers": {"kettle": 0.25}}}  # per subtask: yet another
     assert prepare_dataset(tmp_path, kettle, None) not in made[:-1] and settings[-1]["held_handovers"] == {"kettle": 0.25}
+    finished = {"dataset": {**config["dataset"], "finish_last_plan": True}}
+    assert prepare_dataset(tmp_path, finished, None) not in made[:-1] and settings[-1]["finish_last_plan"] is True
     with pytest.raises(ValueError, match="unknown subtasks"):
         prepare_dataset(tmp_path, {"dataset": {**config["dataset"], "held_handovers": {"kettel": 0.25}}}, None)
 
@@ -684,6 +686,19 @@ def test_variants_merge_over_their_base_and_are_checked(tmp_path):
         path.write_text(f"base_config: base.yaml\nvariants:\n{bad}\n")
         with pytest.raises(ValueError, match=message):
             load_config(path)
+
+
+def test_a_config_over_a_config_with_variants_keeps_its_own(tmp_path):
+    # base -> mid (dataset setting, variant a) -> top (variant b): top has mid's dataset setting and b, not a
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    (tmp_path / "mid.yaml").write_text("base_config: base.yaml\ndataset: {short_retreats: 0.5}\nvariants:\n"
+                                       "  a: {base: extract, algo: {gamma: 0.9}}\n")
+    (tmp_path / "top.yaml").write_text("base_config: mid.yaml\ndataset: {finish_last_plan: true}\nvariants:\n"
+                                       "  b: {base: extract, algo: {gamma: 0.95}}\n")
+    top = load_config(tmp_path / "top.yaml")
+    assert top["variants"] == {"b": "extract"} and "a" not in top and top["b"]["algo"]["gamma"] == 0.95
+    assert top["dataset"]["short_retreats"] == 0.5 and top["dataset"]["finish_last_plan"] is True
+    assert load_config(tmp_path / "mid.yaml")["dataset"]["finish_last_plan"] is False
 
 
 def test_variants_run_into_their_own_table_on_the_base_library(tmp_path):

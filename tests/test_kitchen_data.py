@@ -4,7 +4,14 @@ import minari
 import numpy as np
 import pytest
 
-from sb3_extract.envs.kitchen import ALL_SUBTASKS, SIM_STATE_SPEC, TARGET_TASKS, KitchenTaskEnv
+from sb3_extract.envs.kitchen import (
+    ALL_SUBTASKS,
+    COMPLETION_THRESHOLD,
+    SIM_STATE_SPEC,
+    TARGET_TASKS,
+    KitchenTaskEnv,
+    subtask_distance,
+)
 from sb3_extract.envs.kitchen_data import (
     DATASET_ORDERS,
     check_orders,
@@ -124,6 +131,38 @@ def test_clean_episode_ends_where_an_unfinished_attempt_began():
     assert len(clean["observations"]) == n + 1 and len(clean["infos"]["sim_state"]) == n + 1
     # the same steps as far as the clean episode goes (no retries in either before the cut)
     np.testing.assert_array_equal(clean["actions"], kept["actions"][:n])
+
+
+def _end_distance(episode, task):
+    env = KitchenTaskEnv(tasks=[task], max_episode_steps=None)
+    try:
+        env.reset(seed=episode["seed"])
+        env.set_sim_state(episode["infos"]["sim_state"][-1])
+        return subtask_distance(env.data.qpos, task)
+    finally:
+        env.close()
+
+
+def test_finish_last_plan_records_the_last_subtask_to_the_end_of_its_plan():
+    # without it the episode stops at the step the order counts done, the switch just inside the threshold (0.3)
+    order = ("light switch",)
+    cut = generate_episode(0, 5, order, max_steps=150)
+    full = generate_episode(0, 5, order, max_steps=150, finish_last_plan=True)
+    n = len(cut["actions"])
+    assert len(full["actions"]) > n
+    np.testing.assert_array_equal(cut["actions"], full["actions"][:n])  # the same episode up to the completion
+    assert 0.15 < _end_distance(cut, "light switch") < COMPLETION_THRESHOLD
+    assert _end_distance(full, "light switch") < 0.05  # pushed on to the plan's own goal
+    for episode in (cut, full):
+        assert episode["terminations"].nonzero()[0].tolist() == [len(episode["actions"]) - 1]
+        assert not episode["truncations"].any() and episode["rewards"].sum() == 1.0
+    # the tail is labelled with the subtask whose plan it finishes, and reported done
+    assert set(full["infos"]["subtask"].tolist()) == {ALL_SUBTASKS.index("light switch")}
+    assert full["infos"]["is_success"][n:].all() and not full["infos"]["is_success"][:n].any()
+    # a step limit inside the tail ends it there, still as a completed (terminated) episode
+    limited = generate_episode(0, 5, order, max_steps=n + 3, finish_last_plan=True)
+    assert len(limited["actions"]) == n + 3 and limited["terminations"][-1] and not limited["truncations"].any()
+    assert generator_config(finish_last_plan=True) != generator_config()
 
 
 def test_generator_config_names_the_settings():

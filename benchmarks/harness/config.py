@@ -19,7 +19,7 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "kitchen.yaml
 #: the keys each config section may have (sub-dicts are checked by their own dataclasses / constructors)
 SECTION_KEYS: dict[str, set[str]] = {
     "dataset": {"episodes", "seed", "workers", "max_steps", "retreat_turn", "short_retreats",
-                "held_handovers"},
+                "held_handovers", "finish_last_plan"},
     "env": {"max_episode_steps", "gamma"},
     "extract": {"embedder", "cluster", "skills_from", "parts", "pretrain", "select_by", "algo", "wrapper"},
     "spirl": {"horizon", "pretrain", "algo", "wrapper"},
@@ -45,7 +45,8 @@ def load_config(path: str | os.PathLike) -> dict[str, Any]:
     if "base_config" in config:  # another settings file under this one: its sections, with this file's keys on top
         base_path = path.parent / str(config.pop("base_config"))
         base = load_config(base_path)
-        base.pop("variants")
+        for name in base.pop("variants"):  # the base's variants (now method sections of their own) stay its own
+            base.pop(name)
         for name in CLOSED_LOOP:  # derived again below from the merged sections unless this file sets them
             base.pop(name)
         config = {**base, **{k: {**base.get(k, {}), **(v or {})} if k in base else v for k, v in config.items()}}
@@ -66,7 +67,7 @@ def load_config(path: str | os.PathLike) -> dict[str, Any]:
             config[variant] = section
     config["variants"] = _resolve_variants(path, config)
     config["dataset"] = {"episodes": 600, "seed": 0, "workers": 2, "max_steps": 450, "retreat_turn": 0.0,
-                         "short_retreats": 0.0, "held_handovers": 0.0, **config["dataset"]}
+                         "short_retreats": 0.0, "held_handovers": 0.0, "finish_last_plan": False, **config["dataset"]}
     config["env"] = {"max_episode_steps": 280, "gamma": 0.99, **config["env"]}
     return config
 

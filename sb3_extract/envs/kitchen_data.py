@@ -13,8 +13,8 @@ retries and what follows them instead, for robustness studies. :func:`generator_
 decides the data (with :data:`GENERATOR_VERSION`); cache keys are built from it.
 
 Per step the dataset holds ``observations`` (59-d), ``actions`` (9-d), ``rewards`` (+1 per subtask of the episode's
-order completed in order), ``terminations`` (all four done), ``truncations`` and ``infos`` with the same keys at
-reset and step:
+order completed in order), ``terminations`` (all four done; with ``finish_last_plan``, where the last subtask's plan
+ends), ``truncations`` and ``infos`` with the same keys at reset and step:
 
 - ``sim_state``: float64 MuJoCo integration state (``mj_getState(..., mjSTATE_INTEGRATION)``), so frames can be
   rendered later exactly (:func:`sb3_extract.envs.kitchen.render_states`);
@@ -155,6 +155,7 @@ def generator_config(
     retreat_turn: float = 0.0,
     short_retreats: SubtaskRate = 0.0,
     held_handovers: SubtaskRate = 0.0,
+    finish_last_plan: bool = False,
 ) -> dict[str, Any]:
     """
     Everything besides the episode count and seed that decides the generated data: :data:`GENERATOR_VERSION`, a hash
@@ -176,6 +177,7 @@ def generator_config(
         "retreat_turn": float(retreat_turn),
         "short_retreats": rate_setting(short_retreats),
         "held_handovers": rate_setting(held_handovers),
+        "finish_last_plan": bool(finish_last_plan),
     }
 
 
@@ -227,6 +229,7 @@ def generate_episode(
     retreat_turn: float = 0.0,
     short_retreats: SubtaskRate = 0.0,
     held_handovers: SubtaskRate = 0.0,
+    finish_last_plan: bool = False,
 ) -> dict[str, Any]:
     """
     Roll out the scripted expert for one episode.
@@ -246,6 +249,11 @@ def generate_episode(
         with the hand at the handle it has let go (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
     :param held_handovers: probability that a subtask ends without the release and the retreat, the hand still
         holding what it has set down (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
+    :param finish_last_plan: once the order is complete, go on until the expert's plan of the last subtask ends (its
+        push or turn to the plan's own goal, the release and the retreat) instead of ending the episode at the step
+        the last subtask first counts done; the episode then terminates at the plan's end (or is truncated at
+        ``max_steps``). Without it every episode's last subtask is recorded only up to the completion threshold, and
+        its last skill window is cut short there, unlike the same subtask anywhere else in the data
     :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
         ``truncations``, ``infos``) plus ``seed``, ``order`` and ``wasted`` (steps of attempts that ended without
         their subtask done)
@@ -273,8 +281,11 @@ def generate_episode(
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_info(env, expert.current_task, 0, len(order), 0)]
     attempt_start, attempt_key, wasted, cut = 0, (0, 0), 0, None
+    complete = False  # the order is done (the env terminated); with finish_last_plan the last plan still runs
     for t in range(max_steps):
         action = expert.act()
+        if complete and expert.finished:
+            break  # the last plan has ended: its last step was the episode's last
         key = (expert.task_index, expert._attempts)
         if key != attempt_key:
             # the attempt that produced the steps attempt_start..t-1 has ended (the expert moved on inside act())
@@ -285,8 +296,11 @@ def generate_episode(
                     break
             attempt_start, attempt_key = t, key
         obs, reward, terminated, truncated, info = env.step(action)
+        complete = complete or bool(terminated)
+        if finish_last_plan and complete:
+            terminated = t == max_steps - 1  # else where the next act() ends the plan (set after the loop)
         # the expert gave up (all retries spent) with subtasks left: end the episode as truncated
-        truncated = bool(truncated or (expert.finished and not terminated) or t == max_steps - 1)
+        truncated = bool(truncated or (expert.finished and not complete) or t == max_steps - 1)
         observations.append(obs)
         actions.append(action)
         rewards.append(reward)
@@ -299,6 +313,8 @@ def generate_episode(
                 wasted += len(actions) - attempt_start
                 cut = attempt_start
             break
+    if complete:
+        terminations[-1], truncations[-1] = True, False
     if cut is not None:
         observations, infos = observations[: cut + 1], infos[: cut + 1]
         actions, rewards, terminations, truncations = actions[:cut], rewards[:cut], terminations[:cut], truncations[:cut]
@@ -367,6 +383,7 @@ def _create(
     retreat_turn: float = 0.0,
     short_retreats: SubtaskRate = 0.0,
     held_handovers: SubtaskRate = 0.0,
+    finish_last_plan: bool = False,
 ) -> None:
     minari.create_dataset_from_buffers(
         dataset_id=dataset_id,
@@ -382,6 +399,7 @@ def _create(
             + (f", hand turned up to {retreat_turn} rad per axis after each subtask" if retreat_turn else "")
             + (f", {_rate_text(short_retreats)} ending without the retreat" if short_retreats else "")
             + (f", {_rate_text(held_handovers)} without the release and the retreat" if held_handovers else "")
+            + (", each episode recorded to the end of its last subtask's plan" if finish_last_plan else "")
             + "."
         ),
         requirements=["gymnasium-robotics>=1.4,<1.5", "mujoco<=3.9.0"],
@@ -428,6 +446,7 @@ def generate_kitchen_dataset(
     retreat_turn: float = 0.0,
     short_retreats: SubtaskRate = 0.0,
     held_handovers: SubtaskRate = 0.0,
+    finish_last_plan: bool = False,
 ) -> Path:
     """
     Generate the scripted kitchen dataset.
@@ -452,6 +471,8 @@ def generate_kitchen_dataset(
     :param held_handovers: probability that a subtask ends without the release and the retreat (see
         :func:`generate_episode`; 0: off); ``short_retreats + held_handovers`` is at most 1. Each of the two is one
         number for every subtask or a mapping ``subtask -> probability`` (``{"kettle": 0.25}``)
+    :param finish_last_plan: record each episode on to the end of its last subtask's plan instead of stopping at the
+        step the order is complete (see :func:`generate_episode`)
     :return: the dataset folder (load it with :func:`load_kitchen_dataset`)
     :raises FileExistsError: if ``out`` exists and ``overwrite`` is false
     """
@@ -467,14 +488,15 @@ def generate_kitchen_dataset(
     check_orders(orders)
     # ValueError naming a bad rate; the rates as recorded (a number or a mapping with sorted keys)
     generator = generator_config(orders, max_steps, action_noise, variation, keep_failures, retreat_turn,
-                                 short_retreats, held_handovers)
+                                 short_retreats, held_handovers, finish_last_plan)
     short_retreats, held_handovers = generator["short_retreats"], generator["held_handovers"]
     register_envs()
     final, dataset_id = _resolve_target(out)
     if final.exists() and not overwrite:
         raise FileExistsError(f"{final} already exists: pass overwrite=True (--overwrite) or choose another path")
     settings = dict(max_steps=max_steps, action_noise=action_noise, variation=variation, keep_failures=keep_failures,
-                    retreat_turn=retreat_turn, short_retreats=short_retreats, held_handovers=held_handovers)
+                    retreat_turn=retreat_turn, short_retreats=short_retreats, held_handovers=held_handovers,
+                    finish_last_plan=bool(finish_last_plan))
     jobs = [(i, seed, tuple(orders[i % len(orders)]), settings) for i in range(episodes)]
     start = time.time()
     from tqdm.auto import tqdm
@@ -521,7 +543,7 @@ def generate_kitchen_dataset(
             # Minari asks for an author e-mail; a generated local dataset has none
             warnings.filterwarnings("ignore", message=".*author_email.*")
             _create(minari, dataset_id, buffers, episodes, orders, seed, action_noise, variation, retreat_turn,
-                    short_retreats, held_handovers)
+                    short_retreats, held_handovers, finish_last_plan)
         built = tmp_root / dataset_id
         for data_file in (built / "data").glob("*.hdf5"):
             compress_hdf5(data_file)
@@ -664,6 +686,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         help="probability that a subtask ends without the release and the retreat, still holding what it set down "
         "(or per subtask, as --short-retreats)",
     )
+    parser.add_argument(
+        "--finish-last-plan", action="store_true",
+        help="record each episode on to the end of its last subtask's plan (push, release, retreat) instead of "
+        "stopping where the order is complete",
+    )
     args = parser.parse_args(argv)
     generate_kitchen_dataset(
         args.out,
@@ -678,6 +705,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         retreat_turn=args.retreat_turn,
         short_retreats=args.short_retreats,
         held_handovers=args.held_handovers,
+        finish_last_plan=args.finish_last_plan,
     )
 
 

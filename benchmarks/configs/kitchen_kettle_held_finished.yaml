@@ -1,0 +1,17 @@
+# Variant of kitchen_kettle_held.yaml: each episode recorded on to the end of its last subtask's plan
+# (`finish_last_plan`). Why (benchmarks/results/experiments/finished_plans_2026-12-23): the episodes end at the step
+# their order counts done, so every episode's last subtask (the light switch in 20 of its 28 attempts in the first 40
+# episodes) stops just inside the completion threshold and its last skill window is cut short there; replayed from
+# their recorded starts the closed-loop skills complete 81 % of the earlier subtasks and 26 % of the last ones.
+# Everything else as kitchen_kettle_held.yaml.
+base_config: kitchen_kettle_held.yaml
+dataset:
+  finish_last_plan: true
+variants:
+  # the best replay recipe on the kettle-held data (its ..._18k_replay_picked): 18k steps, the epoch whose skills
+  # miss the fewest subtasks of the dataset's last 10 episodes, checked every 25 epochs
+  extract_cl_subtasks_parts3_no_qvel_18k_replay_picked: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
+  # the kettle-held table's best RL setting (its ..._12k_auto_alpha_d_gamma095) on this data
+  extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95}}
+  # the same over the replay-picked library above
+  extract_cl_subtasks_parts3_no_qvel_18k_replay_picked_auto_alpha_d_gamma095: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95}}
