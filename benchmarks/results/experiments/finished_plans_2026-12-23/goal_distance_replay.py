@@ -1,0 +1,73 @@
+"""How far the closed-loop skills get where they miss: per attempt of the chosen subtasks, the subtask's goal distance
+(``sb3_extract.envs.kitchen.subtask_distance``; done below 0.3) at the start, its minimum and its end, for the raw
+replay and for the skills, and the skills' largest arm-joint deviation from the raw replay per third of the stretch.
+
+    python goal_distance_replay.py LIBRARY DATASET EXTRACTION EPISODES "light switch,top burner"
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # benchmarks/
+import skill_replay as sr  # noqa: E402
+
+
+def main() -> None:
+    import torch as th
+
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, COMPLETION_THRESHOLD, KitchenTaskEnv, subtask_distance
+    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
+    from sb3_extract.library import SkillLibrary
+
+    library_path, dataset_path, extraction, episodes, which = sys.argv[1:6]
+    th.set_num_threads(1)
+    library = SkillLibrary.load(library_path)
+    dataset = load_kitchen_dataset(dataset_path)
+    by_episode = sr._segments_by_episode(extraction)
+    seeds = sr.episode_seeds(dataset)
+    envs: dict[str, Any] = {}
+
+    def run(name: str, state: np.ndarray, plan: Any, seed: int) -> tuple[np.ndarray, np.ndarray]:
+        if name not in envs:
+            envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=0.01)
+        env = envs[name]
+        env.reset(seed=seed)
+        obs = env.set_sim_state(state)
+        distances, arm = [subtask_distance(env.data.qpos, name)], []
+        steps = None if callable(plan) else iter(plan)
+        while (action := plan(obs) if steps is None else next(steps, None)) is not None:
+            obs = env.step(action)[0]
+            distances.append(subtask_distance(env.data.qpos, name))
+            arm.append(obs[:9].copy())
+        return np.array(distances), np.array(arm)
+
+    print("completion threshold", COMPLETION_THRESHOLD)
+    indices = list(range(int(episodes)))
+    for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=indices), strict=True):
+        actions = np.asarray(episode.actions, dtype=np.float32)
+        segments = sorted(by_episode[index], key=lambda s: s.start)
+        states, observations = np.asarray(episode.infos["sim_state"]), np.asarray(episode.observations)
+        for begin, end, label in sr._runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
+            name, seed = ALL_SUBTASKS[label], seeds[index] + begin
+            if name not in which.split(","):
+                continue
+            raw, raw_arm = run(name, states[begin], actions[begin:end], seed)
+            player = sr.ClosedLoopPlayer(library, actions, segments, begin, end, observations, "encoder")
+            skills, arm = run(name, states[begin], player, seed)
+            windows = [(s - begin, e - begin, k) for s, e, k in player.windows if e > begin and s < end]
+            deviation = np.abs(arm - raw_arm[: len(arm)]).max(1)
+            thirds = [round(float(part.max()), 3) for part in np.array_split(deviation, 3)]
+            print(f"ep {index} {name}: {end - begin} steps, windows {windows}; raw {raw[0]:.2f} -> min {raw.min():.2f}, "
+                  f"end {raw[-1]:.2f}; skills min {skills.min():.2f}, end {skills[-1]:.2f} "
+                  f"(done: {skills[-1] < COMPLETION_THRESHOLD}); arm deviation per third {thirds}", flush=True)
+    for env in envs.values():
+        env.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,104 @@
+"""Per-subtask closed-loop replay with each skill window run three ways: for its recorded length (``skill_replay.py``'s
+``ClosedLoopPlayer``), until its own stop (progress >= threshold or the maximum length, as ``SkillEnvWrapper`` runs a
+skill), or for its recorded length with the stretch's last window going on to its own stop.
+
+    python stop_rule_replay.py LIBRARY DATASET EXTRACTION EPISODES OUT.json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # benchmarks/
+import skill_replay as sr  # noqa: E402
+
+MODES = ("recorded", "stop", "finish")
+
+
+class StopRulePlayer(sr.ClosedLoopPlayer):
+    """``mode='stop'``: every window until its own stop; ``mode='finish'``: recorded lengths, the last window on to
+    its own stop."""
+
+    def __init__(self, *args: Any, mode: str = "stop", **kwargs: Any) -> None:
+        self.mode = mode
+        super().__init__(*args, **kwargs)
+
+    def _run(self) -> Any:
+        lib = self.library
+        windows = self._played_windows()
+        for i, (start, end, skill, z) in enumerate(windows):
+            before = sr.action_before(start, self.actions, self.executed[-1] if self.executed else None)
+            state = lib.begin(skill, z[None], prev_action=before)
+            for t in range(start, self.begin):
+                lib.advance(state, self.recorded_obs[t][None])
+            step, recorded_stop, last = max(start, self.begin) - start, min(end, self.end) - start, i == len(windows) - 1
+            while step < lib.max_skill_len:
+                action, progress = lib.advance(state, np.asarray(self._obs)[None])
+                action = np.clip(action[0], lib.action_low, lib.action_high)
+                self.executed.append(action)
+                yield action
+                step += 1
+                own_stop = progress[0] >= lib.progress_threshold
+                if self.mode == "stop" and own_stop:
+                    break
+                if self.mode == "finish" and step >= recorded_stop and (not last or own_stop):
+                    break
+            self.predicted_lengths.append(step)
+
+
+def main() -> None:
+    import torch as th
+
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
+    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
+    from sb3_extract.library import SkillLibrary
+
+    library_path, dataset_path, extraction, episodes, out = sys.argv[1:6]
+    th.set_num_threads(1)
+    library = SkillLibrary.load(library_path)
+    dataset = load_kitchen_dataset(dataset_path)
+    by_episode = sr._segments_by_episode(extraction)
+    seeds = sr.episode_seeds(dataset)
+    envs: dict[str, Any] = {}
+
+    def run(name: str, state: np.ndarray, plan: Any, seed: int) -> bool:
+        if name not in envs:
+            envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=0.01)
+        env = envs[name]
+        env.reset(seed=seed)
+        sr._play(env, env.set_sim_state(state), plan)
+        return bool(subtask_done(env.data.qpos, name))
+
+    tally: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    indices = list(range(int(episodes)))
+    for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=indices), strict=True):
+        actions = np.asarray(episode.actions, dtype=np.float32)
+        segments = sorted(by_episode[index], key=lambda s: s.start)
+        states, observations = np.asarray(episode.infos["sim_state"]), np.asarray(episode.observations)
+        for begin, end, label in sr._runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
+            name, seed = ALL_SUBTASKS[label], seeds[index] + begin
+            if not run(name, states[begin], actions[begin:end], seed):
+                continue  # only the attempts the raw replay completes
+            counts = tally[name]
+            counts["raw"] += 1
+            for mode in MODES:
+                if mode == "recorded":
+                    player = sr.ClosedLoopPlayer(library, actions, segments, begin, end, observations, "encoder")
+                else:
+                    player = StopRulePlayer(library, actions, segments, begin, end, observations, "encoder", mode=mode)
+                counts[mode] += run(name, states[begin], player, seed)
+                counts[mode + "_extra_steps"] += len(player.executed) - (end - begin)
+        print(index, {k: dict(v) for k, v in tally.items()}, flush=True)
+    total = {m: sum(v[m] for v in tally.values()) for m in ("raw", *MODES)}
+    print("TOTAL", total, {m: round(total[m] / total["raw"], 3) for m in total})
+    Path(out).write_text(json.dumps({"per_subtask": {k: dict(v) for k, v in tally.items()}, "total": total}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
