@@ -251,9 +251,9 @@ def generate_episode(
         holding what it has set down (see :class:`~sb3_extract.envs.experts.KitchenExpert`; 0: off)
     :param finish_last_plan: once the order is complete, go on until the expert's plan of the last subtask ends (its
         push or turn to the plan's own goal, the release and the retreat) instead of ending the episode at the step
-        the last subtask first counts done; the episode then terminates at the plan's end (or is truncated at
-        ``max_steps``). Without it every episode's last subtask is recorded only up to the completion threshold, and
-        its last skill window is cut short there, unlike the same subtask anywhere else in the data
+        the last subtask first counts done; the episode then terminates at the plan's end (or at ``max_steps``,
+        terminated all the same: its order is complete). Without it every episode's last subtask is recorded only up
+        to the completion threshold, and its last skill window is cut short there
     :return: dict of numpy arrays (``observations`` T+1, ``actions`` T, ``rewards``, ``terminations``,
         ``truncations``, ``infos``) plus ``seed``, ``order`` and ``wasted`` (steps of attempts that ended without
         their subtask done)
