@@ -3,8 +3,8 @@
 # their order counts done, so every episode's last subtask (the light switch in 20 of its 28 attempts in the first 40
 # episodes) stops just inside the completion threshold and its last skill window is cut short there; replayed from
 # their recorded starts the closed-loop skills complete 81 % of the earlier subtasks and 26 % of the last ones.
-# Measured on it (same experiment, sections 5-6): the 12k held-out-picked library replays 81 % (kettle-held data: 67 %),
-# the 18k replay-picked one 60 % (71 %); one run each. Everything else as kitchen_kettle_held.yaml.
+# Measured on it (same experiment, sections 5-6): the 12k held-out-picked library replays 81 % on 20 episodes
+# (kettle-held data: 67 %; 73 % strict on 40), the 18k replay-picked one 60 % (71 %); one run each. Everything else as kitchen_kettle_held.yaml.
 base_config: kitchen_kettle_held.yaml
 dataset:
   finish_last_plan: true
