@@ -14,30 +14,20 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # benchmarks/
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import skill_replay as sr  # noqa: E402
+from stop_rule_replay import SubtaskEnvs, load_replay  # noqa: E402
 
 
 def main() -> None:
-    import torch as th
-
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, COMPLETION_THRESHOLD, KitchenTaskEnv, subtask_distance
-    from sb3_extract.envs.kitchen_data import load_kitchen_dataset
-    from sb3_extract.library import SkillLibrary
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, COMPLETION_THRESHOLD, subtask_distance
 
     library_path, dataset_path, extraction, episodes, which = sys.argv[1:6]
-    th.set_num_threads(1)
-    library = SkillLibrary.load(library_path)
-    dataset = load_kitchen_dataset(dataset_path)
-    by_episode = sr._segments_by_episode(extraction)
-    seeds = sr.episode_seeds(dataset)
-    envs: dict[str, Any] = {}
+    library, dataset, by_episode, seeds = load_replay(library_path, dataset_path, extraction)
+    envs = SubtaskEnvs()
 
     def run(name: str, state: np.ndarray, plan: Any, seed: int) -> tuple[np.ndarray, np.ndarray]:
-        if name not in envs:
-            envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=0.01)
-        env = envs[name]
-        env.reset(seed=seed)
-        obs = env.set_sim_state(state)
+        env, obs = envs.start(name, state, seed)
         distances, arm = [subtask_distance(env.data.qpos, name)], []
         steps = None if callable(plan) else iter(plan)
         while (action := plan(obs) if steps is None else next(steps, None)) is not None:
@@ -65,8 +55,7 @@ def main() -> None:
             print(f"ep {index} {name}: {end - begin} steps, windows {windows}; raw {raw[0]:.2f} -> min {raw.min():.2f}, "
                   f"end {raw[-1]:.2f}; skills min {skills.min():.2f}, end {skills[-1]:.2f} "
                   f"(done: {skills[-1] < COMPLETION_THRESHOLD}); arm deviation per third {thirds}", flush=True)
-    for env in envs.values():
-        env.close()
+    envs.close()
 
 
 if __name__ == "__main__":

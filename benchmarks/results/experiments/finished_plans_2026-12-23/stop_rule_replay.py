@@ -52,27 +52,49 @@ class StopRulePlayer(sr.ClosedLoopPlayer):
             self.predicted_lengths.append(step)
 
 
-def main() -> None:
+class SubtaskEnvs:
+    """One single-subtask kitchen per subtask, reused (a kitchen costs far more to build than to reset), each reset
+    with the replay's seed and then the recorded start state, as ``skill_replay.subtask_attempts`` does."""
+
+    def __init__(self, robot_noise: float = 0.01) -> None:
+        self.robot_noise, self.envs = robot_noise, {}
+
+    def start(self, name: str, state: np.ndarray, seed: int) -> tuple[Any, np.ndarray]:
+        from sb3_extract.envs.kitchen import KitchenTaskEnv
+
+        if name not in self.envs:
+            self.envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=self.robot_noise)
+        env = self.envs[name]
+        env.reset(seed=seed)
+        return env, env.set_sim_state(state)
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+
+
+def load_replay(library_path: str, dataset_path: str, extraction: str) -> tuple[Any, Any, dict[int, list[Any]], list[int]]:
+    """The library, the dataset, its segments by episode and its episodes' recorded seeds (one torch thread)."""
     import torch as th
 
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
     from sb3_extract.library import SkillLibrary
 
-    library_path, dataset_path, extraction, episodes, out = sys.argv[1:6]
     th.set_num_threads(1)
-    library = SkillLibrary.load(library_path)
     dataset = load_kitchen_dataset(dataset_path)
-    by_episode = sr._segments_by_episode(extraction)
-    seeds = sr.episode_seeds(dataset)
-    envs: dict[str, Any] = {}
+    return SkillLibrary.load(library_path), dataset, sr._segments_by_episode(extraction), sr.episode_seeds(dataset)
+
+
+def main() -> None:
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
+
+    library_path, dataset_path, extraction, episodes, out = sys.argv[1:6]
+    library, dataset, by_episode, seeds = load_replay(library_path, dataset_path, extraction)
+    envs = SubtaskEnvs()
 
     def run(name: str, state: np.ndarray, plan: Any, seed: int) -> bool:
-        if name not in envs:
-            envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=0.01)
-        env = envs[name]
-        env.reset(seed=seed)
-        sr._play(env, env.set_sim_state(state), plan)
+        env, obs = envs.start(name, state, seed)
+        sr._play(env, obs, plan)
         return bool(subtask_done(env.data.qpos, name))
 
     tally: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
@@ -95,6 +117,7 @@ def main() -> None:
                 counts[mode] += run(name, states[begin], player, seed)
                 counts[mode + "_extra_steps"] += len(player.executed) - (end - begin)
         print(index, {k: dict(v) for k, v in tally.items()}, flush=True)
+    envs.close()
     total = {m: sum(v[m] for v in tally.values()) for m in ("raw", *MODES)}
     print("TOTAL", total, {m: round(total[m] / total["raw"], 3) for m in total})
     Path(out).write_text(json.dumps({"per_subtask": {k: dict(v) for k, v in tally.items()}, "total": total}, indent=1))
