@@ -16,11 +16,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # benchmarks/
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import skill_replay as sr  # noqa: E402
-from stop_rule_replay import SubtaskEnvs, load_replay  # noqa: E402
+from stop_rule_replay import SubtaskEnvs, load_replay, stretches  # noqa: E402
 
 
 def main() -> None:
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, COMPLETION_THRESHOLD, subtask_distance
+    from sb3_extract.envs.kitchen import COMPLETION_THRESHOLD, subtask_distance
 
     library_path, dataset_path, extraction, episodes, which = sys.argv[1:6]
     library, dataset, by_episode, seeds = load_replay(library_path, dataset_path, extraction)
@@ -37,24 +37,19 @@ def main() -> None:
         return np.array(distances), np.array(arm)
 
     print("completion threshold", COMPLETION_THRESHOLD)
-    indices = list(range(int(episodes)))
-    for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=indices), strict=True):
-        actions = np.asarray(episode.actions, dtype=np.float32)
-        segments = sorted(by_episode[index], key=lambda s: s.start)
-        states, observations = np.asarray(episode.infos["sim_state"]), np.asarray(episode.observations)
-        for begin, end, label in sr._runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
-            name, seed = ALL_SUBTASKS[label], seeds[index] + begin
-            if name not in which.split(","):
-                continue
-            raw, raw_arm = run(name, states[begin], actions[begin:end], seed)
-            player = sr.ClosedLoopPlayer(library, actions, segments, begin, end, observations, "encoder")
-            skills, arm = run(name, states[begin], player, seed)
-            windows = [(s - begin, e - begin, k) for s, e, k in player.windows if e > begin and s < end]
-            deviation = np.abs(arm - raw_arm[: len(arm)]).max(1)
-            thirds = [round(float(part.max()), 3) for part in np.array_split(deviation, 3)]
-            print(f"ep {index} {name}: {end - begin} steps, windows {windows}; raw {raw[0]:.2f} -> min {raw.min():.2f}, "
-                  f"end {raw[-1]:.2f}; skills min {skills.min():.2f}, end {skills[-1]:.2f} "
-                  f"(done: {skills[-1] < COMPLETION_THRESHOLD}); arm deviation per third {thirds}", flush=True)
+    for index, name, begin, end, seed, episode in stretches(dataset, by_episode, seeds, int(episodes)):
+        if name not in which.split(","):
+            continue
+        actions, state = episode["actions"], episode["states"][begin]
+        raw, raw_arm = run(name, state, actions[begin:end], seed)
+        player = sr.ClosedLoopPlayer(library, actions, episode["segments"], begin, end, episode["observations"], "encoder")
+        skills, arm = run(name, state, player, seed)
+        windows = [(s - begin, e - begin, k) for s, e, k in player.windows if e > begin and s < end]
+        deviation = np.abs(arm - raw_arm[: len(arm)]).max(1)
+        thirds = [round(float(part.max()), 3) for part in np.array_split(deviation, 3)]
+        print(f"ep {index} {name}: {end - begin} steps, windows {windows}; raw {raw[0]:.2f} -> min {raw.min():.2f}, "
+              f"end {raw[-1]:.2f}; skills min {skills.min():.2f}, end {skills[-1]:.2f} "
+              f"(done: {skills[-1] < COMPLETION_THRESHOLD}); arm deviation per third {thirds}", flush=True)
     envs.close()
 
 

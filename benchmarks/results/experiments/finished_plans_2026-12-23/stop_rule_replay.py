@@ -85,8 +85,22 @@ def load_replay(library_path: str, dataset_path: str, extraction: str) -> tuple[
     return SkillLibrary.load(library_path), dataset, sr._segments_by_episode(extraction), sr.episode_seeds(dataset)
 
 
+def stretches(dataset: Any, by_episode: dict[int, list[Any]], seeds: list[int], episodes: int) -> Any:
+    """Each subtask stretch of the first ``episodes`` episodes as ``(index, name, begin, end, seed, episode)``:
+    ``episode`` holds ``actions`` (float32), ``segments`` (by start), ``states`` and ``observations``."""
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS
+
+    indices = list(range(episodes))
+    for index, recorded in zip(indices, dataset.iterate_episodes(episode_indices=indices), strict=True):
+        actions = np.asarray(recorded.actions, dtype=np.float32)
+        episode = {"actions": actions, "segments": sorted(by_episode[index], key=lambda s: s.start),
+                   "states": np.asarray(recorded.infos["sim_state"]), "observations": np.asarray(recorded.observations)}
+        for begin, end, label in sr._runs(np.asarray(recorded.infos["subtask"])[: len(actions)]):
+            yield index, ALL_SUBTASKS[label], begin, end, seeds[index] + begin, episode
+
+
 def main() -> None:
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
+    from sb3_extract.envs.kitchen import subtask_done
 
     library_path, dataset_path, extraction, episodes, out = sys.argv[1:6]
     library, dataset, by_episode, seeds = load_replay(library_path, dataset_path, extraction)
@@ -98,25 +112,22 @@ def main() -> None:
         return bool(subtask_done(env.data.qpos, name))
 
     tally: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
-    indices = list(range(int(episodes)))
-    for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=indices), strict=True):
-        actions = np.asarray(episode.actions, dtype=np.float32)
-        segments = sorted(by_episode[index], key=lambda s: s.start)
-        states, observations = np.asarray(episode.infos["sim_state"]), np.asarray(episode.observations)
-        for begin, end, label in sr._runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
-            name, seed = ALL_SUBTASKS[label], seeds[index] + begin
-            if not run(name, states[begin], actions[begin:end], seed):
-                continue  # only the attempts the raw replay completes
-            counts = tally[name]
-            counts["raw"] += 1
-            for mode in MODES:
-                if mode == "recorded":
-                    player = sr.ClosedLoopPlayer(library, actions, segments, begin, end, observations, "encoder")
-                else:
-                    player = StopRulePlayer(library, actions, segments, begin, end, observations, "encoder", mode=mode)
-                counts[mode] += run(name, states[begin], player, seed)
-                counts[mode + "_extra_steps"] += len(player.executed) - (end - begin)
-        print(index, {k: dict(v) for k, v in tally.items()}, flush=True)
+    last = None
+    for index, name, begin, end, seed, episode in stretches(dataset, by_episode, seeds, int(episodes)):
+        if last is not None and index != last:
+            print(last, {k: dict(v) for k, v in tally.items()}, flush=True)
+        last = index
+        actions, state = episode["actions"], episode["states"][begin]
+        if not run(name, state, actions[begin:end], seed):
+            continue  # only the attempts the raw replay completes
+        counts = tally[name]
+        counts["raw"] += 1
+        args = (library, actions, episode["segments"], begin, end, episode["observations"], "encoder")
+        for mode in MODES:
+            player = sr.ClosedLoopPlayer(*args) if mode == "recorded" else StopRulePlayer(*args, mode=mode)
+            counts[mode] += run(name, state, player, seed)
+            counts[mode + "_extra_steps"] += len(player.executed) - (end - begin)
+    print(last, {k: dict(v) for k, v in tally.items()}, flush=True)
     envs.close()
     total = {m: sum(v[m] for v in tally.values()) for m in ("raw", *MODES)}
     print("TOTAL", total, {m: round(total[m] / total["raw"], 3) for m in total})
