@@ -43,3 +43,7 @@ variants:
   extract_cl_subtasks_parts3_no_qvel_12k_replay_picked_ema: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, ema_decay: 0.999, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}}
   # RL on that library, as ..._auto_alpha_d
   extract_cl_subtasks_parts3_no_qvel_18k_replay_picked_auto_alpha_d: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05}}
+  # SPiRL on this world, for the comparison with the gamma-0.95 rows: the closed-loop decoder with the same inputs (no
+  # joint velocities) and pretraining budget as their library; SPiRL's own RL settings (one skill, alpha tuned toward
+  # 0.5 nats per argument dim, 0.99 per decision as its authors ran it)
+  spirl_cl_no_qvel_12k: {base: spirl_cl, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
