@@ -23,6 +23,12 @@ overshoot a milestone by up to its length); ``return`` is the deterministic mean
 ``train_wall_s`` is the cumulative wall-clock of ``learn()`` (evaluations, checkpoints and the offline stages
 excluded); ``config`` a hash of the method's settings.
 
+A few episodes per milestone keep the curves cheap but move a seed's mean by a subtask from one evaluation to the
+next. ``--final-episodes N`` evaluates each run at its budget once more, with ``N`` episodes per policy mode on an
+env seeded ``20000 + seed`` (the milestones use ``10000 + seed``), one row per run in ``<out>/<table>_final.csv``
+(the columns above up to ``return_stochastic_std``, then ``episodes,eval_wall_s,config``); a finished sweep rerun with
+the flag only evaluates. ``report`` adds those rows' table.
+
 Resuming: rows already in the CSV (same method, seed, milestone) are never recomputed; after every evaluation a run
 saves its model and replay buffer (``<out>/cache/runs/<method>/seed<k>/``; another ``--table``'s under
 ``<out>/cache/runs/<table>/``), so an interrupted run resumes from its
@@ -85,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="another budget for one method (repeatable), e.g. --budget sac=100000")
     parser.add_argument("--eval-every", type=int, default=10_000, help="evaluate every this many env steps")
     parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation and policy mode")
+    parser.add_argument("--final-episodes", type=int, default=0, metavar="N",
+                        help="once a run is at its budget, evaluate it again with N episodes per policy mode on "
+                             "starts of their own (<table>_final.csv; 0: no final evaluation)")
     parser.add_argument("--dataset", default=None, help="kitchen Minari dataset folder (default: generate one)")
     parser.add_argument("--out", default="benchmarks/results", help="results folder (CSV, plot, table, cache/)")
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML settings of the methods (and variants)")

@@ -44,8 +44,8 @@ def _load_script(name: str):
 _load_script("run.py")  # the command line; it puts benchmarks/ on sys.path for the harness package beside it
 from harness.config import builtin, load_config, milestones, parse_budgets  # noqa: E402
 from harness.evaluation import run_one  # noqa: E402
-from harness.report import report_table, write_report  # noqa: E402
-from harness.results import append_row, finished, read_rows  # noqa: E402
+from harness.report import final_table, report_table, write_report  # noqa: E402
+from harness.results import FINAL_COLUMNS, append_row, final_path, finished, read_rows  # noqa: E402
 from harness.sweep import extraction_key, prepare_dataset, prepare_extraction, run_dir  # noqa: E402
 
 
@@ -636,6 +636,52 @@ def test_report_table_by_hand(tmp_path):
     assert cells[9:] == ["500", "200"]  # 300k steps in 1500 s
     sac = [c.strip() for c in next(line for line in lines if line.startswith("| sac")).strip("|").split("|")]
     assert sac[6:9] == ["> 100k", "> 100k", "> 100k"] and sac[-1] == "40"
+
+
+def test_final_evaluation_runs_once_per_run_at_its_budget(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY_CONFIG)
+    out = tmp_path / "results"
+    common = ["--methods", "sac,spirl", "--seeds", "0", "--eval-every", "40", "--eval-episodes", "1", "--jobs", "1",
+              "--out", str(out), "--config", str(config)]
+    log = _run("--env-steps", "40", "--final-episodes", "2", *common)
+    final = out / "kitchen_final.csv"
+    assert final == final_path(out / "kitchen.csv")
+    rows = _rows(final)
+    assert list(rows[0]) == FINAL_COLUMNS
+    assert sorted((r["method"], int(r["env_steps"]), int(r["episodes"])) for r in rows) == [("sac", 40, 2),
+                                                                                          ("spirl", 40, 2)]
+    assert all(0.0 <= float(r["return"]) <= 4.0 and float(r["eval_wall_s"]) > 0 for r in rows)
+    assert "[spirl seed 0] final evaluation at 40 env steps, 2 episodes" in log
+    milestone_rows = {r["method"]: r["config"] for r in _rows(out / "kitchen.csv")}
+    assert {r["method"]: r["config"] for r in rows} == milestone_rows  # the same runs' settings
+
+    # rerun: nothing trained, nothing evaluated again; a longer budget trains on and evaluates at the new budget;
+    # another episode count is another row
+    before = final.read_text()
+    log = _run("--env-steps", "40", "--final-episodes", "2", *common)
+    assert log.count("skipped") == 2 and final.read_text() == before
+    _run("--env-steps", "80", "--final-episodes", "2", *common)
+    _run("--env-steps", "80", "--final-episodes", "3", "--methods", "sac", *common[2:])
+    got = sorted((r["method"], int(r["env_steps"]), int(r["episodes"])) for r in _rows(final))
+    assert got == [("sac", 40, 2), ("sac", 80, 2), ("sac", 80, 3), ("spirl", 40, 2), ("spirl", 80, 2)]
+    assert [int(r["env_steps"]) for r in _rows(out / "kitchen.csv") if r["method"] == "sac"] == [0, 40, 80]
+    write_report(out)
+    table = (out / "kitchen.md").read_text()
+    assert "## Final evaluation" in table and "| sac | 80 | 3 | 1 |" in table
+    with pytest.raises(ValueError, match="--final-episodes"):
+        _load_script("run.py").main(["--final-episodes", "-1", "--methods", "sac", "--out", str(tmp_path / "x")])
+
+
+def test_final_table_by_hand(tmp_path):
+    path = tmp_path / "kitchen_final.csv"
+    for seed, ret in ((1, 2.0), (0, 3.0)):
+        append_row(path, {"method": "extract", "seed": seed, "env_steps": 300_000, "return": ret,
+                          "return_stochastic": ret - 1, "return_std": 0, "return_stochastic_std": 0, "episodes": 20,
+                          "eval_wall_s": 1, "config": "x"}, columns=FINAL_COLUMNS)
+    lines = final_table(read_rows(path))
+    cells = [c.strip() for c in lines[2].strip("|").split("|")]
+    assert cells == ["extract", "300k", "20", "2", "2.50 +- 0.50", "1.50 +- 0.50", "0: 3.00, 1: 2.00"]
 
 
 def test_sac_and_the_oracle_need_no_dataset(tmp_path):

@@ -1,6 +1,7 @@
 """One benchmark run: train one ``(method, seed)`` to each evaluation milestone, checkpoint, evaluate and append its
 row to the results CSV; resumable from its last checkpoint (``<out>/cache/runs/<method>/seed<k>/``). The oracle's
-run is one evaluation of the scripted expert."""
+run is one evaluation of the scripted expert. With ``final_episodes``, a run at its budget is evaluated once more, with
+that many episodes per policy mode, into ``<table>_final.csv``."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from harness.config import SKILL_METHODS, STATE_FORMAT, builtin, milestones, short_hash
-from harness.results import append_row, finished
+from harness.results import FINAL_COLUMNS, append_row, final_path, finished, finished_final
 
 
 def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: int,
@@ -104,6 +105,8 @@ def save_checkpoint(run_dir: Path, model: Any, state: dict[str, Any], milestone:
     return state
 
 
+#: env seeds of the evaluations: ``10_000 + seed`` at the milestones, ``20_000 + seed`` for the final one (other starts)
+EVAL_SEED_OFFSET, FINAL_SEED_OFFSET = 10_000, 20_000
 ORACLE_EPISODES = 20  # the expert is cheap to run: more episodes than the learners get
 
 
@@ -163,7 +166,9 @@ def run_one(task: dict[str, Any]) -> str:
     done = finished(csv_path, method, seed)
     todo = [m for m in points if m not in done]
     tag = f"[{method} seed {seed}]"
-    if not todo:
+    episodes = int(task.get("final_episodes") or 0)
+    final_todo = episodes > 0 and not finished_final(final_path(csv_path), method, seed, points[-1], episodes)
+    if not todo and not final_todo:
         return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
     identity = short_hash([method, config[method], config["env"], task["dataset"], task.get("library")])
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -174,9 +179,47 @@ def run_one(task: dict[str, Any]) -> str:
         lock.close()
         return f"{tag} is running in another process: skipped here"
     try:
-        return _train_and_evaluate(task, method, seed, config, csv_path, run_dir, points, tag, identity)
+        summary = _train_and_evaluate(task, method, seed, config, csv_path, run_dir, points, tag, identity)
+        if final_todo:
+            summary += "\n" + _final_evaluation(task, method, seed, config, csv_path, run_dir, points[-1], tag,
+                                                 identity)
+        return summary
     finally:
         lock.close()
+
+
+def _final_evaluation(task: dict[str, Any], method: str, seed: int, config: dict[str, Any], csv_path: Path,
+                      run_dir: Path, budget: int, tag: str, identity: str) -> str:
+    """Evaluate the run's checkpoint at ``budget`` with ``task["final_episodes"]`` episodes per policy mode, on an env
+    seeded ``FINAL_SEED_OFFSET + seed`` (starts the milestone evaluations never saw); one row in ``<table>_final.csv``.
+
+    A milestone's few episodes move a seed's mean by a subtask or more between neighbouring evaluations; this one
+    measures where the run ended with as many episodes as asked for."""
+    episodes = int(task["final_episodes"])
+    state_path = run_dir / "state.json"
+    state = json.loads(state_path.read_text()) if state_path.exists() else {}
+    if state.get("milestone") != budget:
+        return f"{tag} no final evaluation: the run is not at its budget ({budget} env steps) yet"
+    if state.get("config") != identity:
+        raise ValueError(f"{tag} the checkpoint in {run_dir} was made with other settings (config "
+                         f"{state.get('config')}, now {identity}): no final evaluation of it")
+    kind, wrapper = builtin(config, method), config[method].get("wrapper")
+    env = make_env(kind, task.get("library"), config["env"], FINAL_SEED_OFFSET + seed, wrapper)
+    try:
+        model = _algo_class(kind).load(run_dir / state["model"], env=env, device="cpu")
+        start = time.perf_counter()
+        scores = evaluate(model, env, episodes)
+        wall = time.perf_counter() - start
+    finally:
+        env.close()
+    append_row(final_path(csv_path), {
+        "method": method, "seed": seed, "env_steps": budget, "return": f"{scores['det']:.4f}",
+        "return_stochastic": f"{scores['sto']:.4f}", "return_std": f"{scores['det_std']:.4f}",
+        "return_stochastic_std": f"{scores['sto_std']:.4f}", "episodes": episodes, "eval_wall_s": f"{wall:.1f}",
+        "config": identity,
+    }, columns=FINAL_COLUMNS)
+    return (f"{tag} final evaluation at {budget} env steps, {episodes} episodes: return {scores['det']:.2f} "
+            f"(deterministic) {scores['sto']:.2f} (stochastic)")
 
 
 def _train_and_evaluate(task: dict[str, Any], method: str, seed: int, config: dict[str, Any], csv_path: Path,
@@ -187,7 +230,7 @@ def _train_and_evaluate(task: dict[str, Any], method: str, seed: int, config: di
         return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
     kind, wrapper = builtin(config, method), config[method].get("wrapper")
     train_env = make_env(kind, task.get("library"), config["env"], seed, wrapper)
-    eval_env = make_env(kind, task.get("library"), config["env"], 10_000 + seed, wrapper)
+    eval_env = make_env(kind, task.get("library"), config["env"], EVAL_SEED_OFFSET + seed, wrapper)
     try:
         return _run_milestones(task, method, seed, config, csv_path, run_dir, points, todo, tag, identity,
                                train_env, eval_env)

@@ -1,6 +1,7 @@
 """The report of a sweep: ``<out>/<table>.png`` (mean +- std over seeds vs env steps, deterministic and stochastic
 panels) and ``<out>/<table>.md`` (returns at 100k/300k/1M env steps, env steps to reach returns 1, 2, 3, training
-wall-clock and env steps/s), both from the results CSV."""
+wall-clock and env steps/s), both from the results CSV; with ``<out>/<table>_final.csv`` (``run.py --final-episodes``)
+the table of the final evaluations as well."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from harness.config import METHODS, REPORT_RETURNS, REPORT_STEPS, TASK
-from harness.results import read_rows
+from harness.results import final_path, read_rows
 
 
 def _curves(rows: list[dict[str, str]], column: str) -> dict[str, dict[int, list[float]]]:
@@ -66,6 +67,25 @@ def report_table(rows: list[dict[str, str]], column: str) -> list[str]:
     return lines
 
 
+def final_table(rows: list[dict[str, str]]) -> list[str]:
+    """Markdown rows of the final evaluations: per method and budget, the mean +- std over seeds and each seed's value."""
+    groups: dict[tuple[str, int, int], list[dict[str, str]]] = {}
+    for row in rows:
+        groups.setdefault((row["method"], int(row["env_steps"]), int(row["episodes"])), []).append(row)
+    head = ["method", "env steps", "episodes per seed", "seeds", "deterministic", "stochastic", "deterministic by seed"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for method in _ordered({key[0] for key in groups}):
+        for (name, steps, episodes), group in sorted(groups.items()):
+            if name != method:
+                continue
+            group = sorted(group, key=lambda r: int(r["seed"]))
+            det, sto = ([float(r[c]) for r in group] for c in ("return", "return_stochastic"))
+            by_seed = ", ".join(f"{int(r['seed'])}: {float(r['return']):.2f}" for r in group)
+            lines.append(f"| {method} | {_fmt_steps(steps)} | {episodes} | {len(group)} | {np.mean(det):.2f} +- "
+                         f"{np.std(det):.2f} | {np.mean(sto):.2f} +- {np.std(sto):.2f} | {by_seed} |")
+    return lines
+
+
 def write_report(out: Path, table: str = TASK) -> tuple[Path, Path]:
     """Plot and markdown table of ``<out>/<table>.csv`` (each written to a temporary name, then renamed)."""
     import matplotlib
@@ -110,6 +130,11 @@ def write_report(out: Path, table: str = TASK) -> tuple[Path, Path]:
              "within the N env steps run, a lower bound). Training time excludes evaluations and offline stages.", "",
              "## Deterministic policy", "", *report_table(rows, "return"), "",
              "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({table}.png)", ""]
+    final_rows = read_rows(final_path(csv_path))
+    if final_rows:
+        lines += ["## Final evaluation", "", f"From `{final_path(csv_path).name}`: each run at its budget, evaluated "
+                  "once more with more episodes per policy mode on starts of their own (`run.py --final-episodes`); "
+                  "mean +- std over seeds of each seed's mean return.", "", *final_table(final_rows), ""]
     md = out / f"{table}.md"
     tmp_md = out / f".{table}.md.tmp"
     tmp_md.write_text("\n".join(lines))

@@ -13,6 +13,12 @@ CSV_COLUMNS = [
     "method", "seed", "env_steps", "return", "return_stochastic", "return_std", "return_stochastic_std",
     "actual_env_steps", "train_wall_s", "train_env_steps_per_s", "eval_wall_s", "config",
 ]
+#: ``<table>_final.csv`` (``run.py --final-episodes N``): one row per finished run, its last checkpoint evaluated with
+#: ``episodes`` episodes per policy mode on starts of their own
+FINAL_COLUMNS = [
+    "method", "seed", "env_steps", "return", "return_stochastic", "return_std", "return_stochastic_std", "episodes",
+    "eval_wall_s", "config",
+]
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -34,7 +40,18 @@ def finished(path: Path, method: str, seed: int) -> set[int]:
     return {int(r["env_steps"]) for r in read_rows(path) if r["method"] == method and int(r["seed"]) == seed}
 
 
-def append_row(path: Path, row: dict[str, Any]) -> None:
+def final_path(csv_path: Path) -> Path:
+    """The final evaluations' table beside a results table: ``<table>_final.csv``."""
+    return csv_path.with_name(f"{csv_path.stem}_final.csv")
+
+
+def finished_final(path: Path, method: str, seed: int, env_steps: int, episodes: int) -> bool:
+    """Whether ``(method, seed)`` has a final evaluation at ``env_steps`` with ``episodes`` episodes per mode."""
+    return any(r["method"] == method and int(r["seed"]) == seed and int(r["env_steps"]) == env_steps
+               and int(r.get("episodes") or 0) == episodes for r in read_rows(path))
+
+
+def append_row(path: Path, row: dict[str, Any], columns: list[str] = CSV_COLUMNS) -> None:
     """Append one row under an exclusive lock (two runs share the file); writes the header into a new file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path.with_name(path.name + ".lock"), "w") as lock:
@@ -47,7 +64,7 @@ def append_row(path: Path, row: dict[str, Any]) -> None:
         with open(path, "a", newline="") as handle:
             if not new and needs_newline:
                 handle.write("\n")
-            writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
+            writer = csv.DictWriter(handle, fieldnames=columns)
             if new:
                 writer.writeheader()
             writer.writerow(row)

@@ -219,6 +219,8 @@ def sweep(args: argparse.Namespace) -> int:
     seeds = [int(s) for s in args.seeds.split(",") if s != ""]
     if args.eval_every <= 0 or args.eval_episodes <= 0:
         raise ValueError("--eval-every and --eval-episodes must be positive")
+    if args.final_episodes < 0:
+        raise ValueError(f"--final-episodes takes 0 (no final evaluation) or a number of episodes, got {args.final_episodes}")
     if not args.table.isidentifier():
         raise ValueError(f"--table names the results files (<table>.csv): use letters, digits and _, got {args.table!r}")
     budgets = parse_budgets(args.env_steps, args.budget, methods, known)
@@ -248,7 +250,8 @@ def sweep(args: argparse.Namespace) -> int:
     tasks = [{"method": m, "seed": s, "budget": 0 if m == "oracle" else budgets[m], "eval_every": args.eval_every,
               "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{args.table}.csv"),
               "run_dir": str(run_dir(cache, args.table, m, s)), "dataset": str(dataset_path) if uses_data[m] else "",
-              "library": libraries.get(m), "deadline": deadline} for s in seeds for m in methods]
+              "library": libraries.get(m), "deadline": deadline, "final_episodes": args.final_episodes}
+             for s in seeds for m in methods]
     failures = 0
     if args.jobs <= 1:
         for task in tasks:
