@@ -47,3 +47,8 @@ variants:
   # joint velocities) and pretraining budget as their library; SPiRL's own RL settings (one skill, alpha tuned toward
   # 0.5 nats per argument dim, 0.99 per decision as its authors ran it)
   spirl_cl_no_qvel_12k: {base: spirl_cl, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}}
+  # as ..._gamma095, the actor's and the target's values from one sampled skill's argument for all heads (the paper's
+  # single sample, per_skill_args: false) instead of one argument per skill: with K = 21 skills and the authors'
+  # critic (argument at the input) every update runs its four 256-wide layers after the input 21 times, and the
+  # gamma-0.95 rows trained at 37-42 env steps/s (2,400-2,700 s per 100k, more than 1/3 of SAC's 2,991)
+  extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false}}
