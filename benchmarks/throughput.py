@@ -19,9 +19,12 @@ Usage::
 
     python benchmarks/throughput.py [--env sb3_extract/KitchenMKBL-v0 | --env toy] [--steps 3000] [--sac-steps 300]
         [--rounds 5] [--library PATH | --decoder closed_loop] [--threads 1] [--device cpu] [--net-arch 256,256 --arg-layer 1]
+        [--single-sample]
 
 ``--net-arch`` / ``--arg-layer`` set PriorSAC's critics (default: its own, the authors' 5 x 256 with the argument at
-the input; ``256,256`` with ``--arg-layer 1`` is the 0.1 critic).
+the input; ``256,256`` with ``--arg-layer 1`` is the 0.1 critic); ``--single-sample`` evaluates the critics at one
+sampled skill's argument for all heads (``per_skill_args=False``, the paper's single sample) instead of at one argument
+per skill, which costs K passes of the layers after the argument.
 
 The last line printed is one JSON object with every number.
 """
@@ -105,6 +108,8 @@ def main() -> None:
                         help="decoder of the random library (ignored with --library)")
     parser.add_argument("--net-arch", default=None, help="PriorSAC critic layers, e.g. 256,256 (default: PriorSAC's)")
     parser.add_argument("--arg-layer", type=int, default=0, help="critic layer where the argument joins (0: input)")
+    parser.add_argument("--single-sample", action="store_true",
+                        help="PriorSAC(per_skill_args=False): one sampled skill's argument for all critic heads")
     args = parser.parse_args()
     policy_kwargs: dict[str, Any] = {"arg_layer": args.arg_layer}
     if args.net_arch:
@@ -121,13 +126,14 @@ def main() -> None:
     raw_env = RawEnv(env_id, args.seed)
     inner = make_env(env_id)
     library = SkillLibrary.load(args.library) if args.library else paper_sized_library(inner, args.seed, args.decoder)
+    per_skill_args = not args.single_sample
     prior_sac = PriorSAC("SkillPolicy", SkillEnvWrapper(inner, library, gamma=0.99), seed=args.seed, device=args.device,
-                         policy_kwargs=policy_kwargs)
+                         policy_kwargs=policy_kwargs, per_skill_args=per_skill_args)
     sac = SAC("MlpPolicy", make_env(env_id), seed=args.seed, device=args.device)  # both with default settings
     # for comparison: the updates between the skills instead of overlapped with them
     sequential = PriorSAC(
         "SkillPolicy", SkillEnvWrapper(make_env(env_id), library), seed=args.seed, device=args.device, overlap_updates=False,
-        policy_kwargs=policy_kwargs,
+        policy_kwargs=policy_kwargs, per_skill_args=per_skill_args,
     )
     # warm-up (learning_starts) untimed, so that the timed part is the steady state with updates
     for model in (prior_sac, sequential):
@@ -163,6 +169,7 @@ def main() -> None:
         "library": args.library or f"random, paper-sized, {args.decoder}",
         "decoder": library.config.decoder,
         "critic": {"net_arch": prior_sac.policy.net_arch, "arg_layer": prior_sac.policy.arg_layer},
+        "per_skill_args": per_skill_args,
         "threads": args.threads,
         "device": args.device,
         "torch": th.__version__,
