@@ -199,7 +199,8 @@ def _final_evaluation(task: dict[str, Any], method: str, seed: int, config: dict
     state_path = run_dir / "state.json"
     state = json.loads(state_path.read_text()) if state_path.exists() else {}
     if state.get("milestone") != budget:
-        return f"{tag} no final evaluation: the run is not at its budget ({budget} env steps) yet"
+        return (f"{tag} no final evaluation: its checkpoint is at {state.get('milestone', 'no')} env steps, not at "
+                f"the budget ({budget}); run it to the budget first")
     if state.get("config") != identity:
         raise ValueError(f"{tag} the checkpoint in {run_dir} was made with other settings (config "
                          f"{state.get('config')}, now {identity}): no final evaluation of it")

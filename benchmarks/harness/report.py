@@ -74,15 +74,13 @@ def final_table(rows: list[dict[str, str]]) -> list[str]:
         groups.setdefault((row["method"], int(row["env_steps"]), int(row["episodes"])), []).append(row)
     head = ["method", "env steps", "episodes per seed", "seeds", "deterministic", "stochastic", "deterministic by seed"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for method in _ordered({key[0] for key in groups}):
-        for (name, steps, episodes), group in sorted(groups.items()):
-            if name != method:
-                continue
-            group = sorted(group, key=lambda r: int(r["seed"]))
-            det, sto = ([float(r[c]) for r in group] for c in ("return", "return_stochastic"))
-            by_seed = ", ".join(f"{int(r['seed'])}: {float(r['return']):.2f}" for r in group)
-            lines.append(f"| {method} | {_fmt_steps(steps)} | {episodes} | {len(group)} | {np.mean(det):.2f} +- "
-                         f"{np.std(det):.2f} | {np.mean(sto):.2f} +- {np.std(sto):.2f} | {by_seed} |")
+    order = {method: i for i, method in enumerate(_ordered({key[0] for key in groups}))}
+    for method, steps, episodes in sorted(groups, key=lambda key: (order[key[0]], key[1], key[2])):
+        group = sorted(groups[(method, steps, episodes)], key=lambda r: int(r["seed"]))
+        det, sto = ([float(r[c]) for r in group] for c in ("return", "return_stochastic"))
+        by_seed = ", ".join(f"{int(r['seed'])}: {float(r['return']):.2f}" for r in group)
+        lines.append(f"| {method} | {_fmt_steps(steps)} | {episodes} | {len(group)} | {np.mean(det):.2f} +- "
+                     f"{np.std(det):.2f} | {np.mean(sto):.2f} +- {np.std(sto):.2f} | {by_seed} |")
     return lines
 
 
