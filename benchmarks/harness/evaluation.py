@@ -82,6 +82,12 @@ def evaluate(model: Any, env: Any, episodes: int) -> dict[str, float]:
     return result
 
 
+def score_cells(scores: dict[str, float]) -> dict[str, str]:
+    """The return columns of a results row from :func:`evaluate`'s scores."""
+    return {"return": f"{scores['det']:.4f}", "return_stochastic": f"{scores['sto']:.4f}",
+            "return_std": f"{scores['det_std']:.4f}", "return_stochastic_std": f"{scores['sto_std']:.4f}"}
+
+
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data, indent=2))
@@ -143,9 +149,7 @@ def run_oracle(task: dict[str, Any]) -> str:
     start = time.perf_counter()
     scores = evaluate_oracle(task["config"], seed)
     append_row(csv_path, {
-        "method": method, "seed": seed, "env_steps": 0, "return": f"{scores['det']:.4f}",
-        "return_stochastic": f"{scores['sto']:.4f}", "return_std": f"{scores['det_std']:.4f}",
-        "return_stochastic_std": f"{scores['sto_std']:.4f}", "actual_env_steps": 0, "train_wall_s": "0.0",
+        "method": method, "seed": seed, "env_steps": 0, **score_cells(scores), "actual_env_steps": 0, "train_wall_s": "0.0",
         "train_env_steps_per_s": "nan", "eval_wall_s": f"{time.perf_counter() - start:.1f}",
         "config": short_hash([method, task["config"]["env"], ORACLE_EPISODES]),
     })
@@ -214,9 +218,8 @@ def _final_evaluation(task: dict[str, Any], method: str, seed: int, config: dict
     finally:
         env.close()
     append_row(final_path(csv_path), {
-        "method": method, "seed": seed, "env_steps": budget, "return": f"{scores['det']:.4f}",
-        "return_stochastic": f"{scores['sto']:.4f}", "return_std": f"{scores['det_std']:.4f}",
-        "return_stochastic_std": f"{scores['sto_std']:.4f}", "episodes": episodes, "eval_wall_s": f"{wall:.1f}",
+        "method": method, "seed": seed, "env_steps": budget, **score_cells(scores), "episodes": episodes,
+        "eval_wall_s": f"{wall:.1f}",
         "config": identity,
     }, columns=FINAL_COLUMNS)
     return (f"{tag} final evaluation at {budget} env steps, {episodes} episodes: return {scores['det']:.2f} "
@@ -290,9 +293,7 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
             steps = int(model.num_timesteps)
             speed = steps / state["train_wall_s"] if state["train_wall_s"] > 0 else float("nan")
             append_row(csv_path, {
-                "method": method, "seed": seed, "env_steps": point, "return": f"{scores['det']:.4f}",
-                "return_stochastic": f"{scores['sto']:.4f}", "return_std": f"{scores['det_std']:.4f}",
-                "return_stochastic_std": f"{scores['sto_std']:.4f}", "actual_env_steps": steps,
+                "method": method, "seed": seed, "env_steps": point, **score_cells(scores), "actual_env_steps": steps,
                 "train_wall_s": f"{state['train_wall_s']:.1f}", "train_env_steps_per_s": f"{speed:.1f}",
                 "eval_wall_s": f"{state['eval_wall_s']:.1f}", "config": identity,
             })
