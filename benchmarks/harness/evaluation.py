@@ -192,6 +192,26 @@ def run_one(task: dict[str, Any]) -> str:
         lock.close()
 
 
+def _run_env(task: dict[str, Any], config: dict[str, Any], method: str, env_seed: int) -> Any:
+    """The env of one run of ``method`` (its library and ``wrapper`` settings), seeded ``env_seed``."""
+    return make_env(builtin(config, method), task.get("library"), config["env"], env_seed,
+                    config[method].get("wrapper"))
+
+
+def _checked_state(run_dir: Path, identity: str, tag: str) -> dict[str, Any] | None:
+    """The run's checkpoint state (None before its first checkpoint); refuses one made with other settings."""
+    state_path = run_dir / "state.json"
+    if not state_path.exists():
+        return None
+    state = json.loads(state_path.read_text())
+    if state.get("config") != identity:
+        raise ValueError(
+            f"{tag} the checkpoint in {run_dir} was made with other settings (config {state.get('config')}, now "
+            f"{identity}): use another --out, or delete {run_dir} and this run's rows to restart it"
+        )
+    return state
+
+
 def _final_evaluation(task: dict[str, Any], method: str, seed: int, config: dict[str, Any], csv_path: Path,
                       run_dir: Path, budget: int, tag: str, identity: str) -> str:
     """Evaluate the run's checkpoint at ``budget`` with ``task["final_episodes"]`` episodes per policy mode, on an env
@@ -200,18 +220,13 @@ def _final_evaluation(task: dict[str, Any], method: str, seed: int, config: dict
     A milestone's few episodes move a seed's mean by a subtask or more between neighbouring evaluations; this one
     measures where the run ended with as many episodes as asked for."""
     episodes = int(task["final_episodes"])
-    state_path = run_dir / "state.json"
-    state = json.loads(state_path.read_text()) if state_path.exists() else {}
+    state = _checked_state(run_dir, identity, tag) or {}
     if state.get("milestone") != budget:
         return (f"{tag} no final evaluation: its checkpoint is at {state.get('milestone', 'no')} env steps, not at "
                 f"the budget ({budget}); run it to the budget first")
-    if state.get("config") != identity:
-        raise ValueError(f"{tag} the checkpoint in {run_dir} was made with other settings (config "
-                         f"{state.get('config')}, now {identity}): no final evaluation of it")
-    kind, wrapper = builtin(config, method), config[method].get("wrapper")
-    env = make_env(kind, task.get("library"), config["env"], FINAL_SEED_OFFSET + seed, wrapper)
+    env = _run_env(task, config, method, FINAL_SEED_OFFSET + seed)
     try:
-        model = _algo_class(kind).load(run_dir / state["model"], env=env, device="cpu")
+        model = _algo_class(builtin(config, method)).load(run_dir / state["model"], env=env, device="cpu")
         start = time.perf_counter()
         scores = evaluate(model, env, episodes)
         wall = time.perf_counter() - start
@@ -232,9 +247,8 @@ def _train_and_evaluate(task: dict[str, Any], method: str, seed: int, config: di
     todo = [m for m in points if m not in finished(csv_path, method, seed)]  # re-read: another process may have run
     if not todo:
         return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
-    kind, wrapper = builtin(config, method), config[method].get("wrapper")
-    train_env = make_env(kind, task.get("library"), config["env"], seed, wrapper)
-    eval_env = make_env(kind, task.get("library"), config["env"], EVAL_SEED_OFFSET + seed, wrapper)
+    train_env = _run_env(task, config, method, seed)
+    eval_env = _run_env(task, config, method, EVAL_SEED_OFFSET + seed)
     try:
         return _run_milestones(task, method, seed, config, csv_path, run_dir, points, todo, tag, identity,
                                train_env, eval_env)
@@ -249,13 +263,8 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
     """Load or build the model, then train to each milestone, checkpoint and evaluate."""
     state_path = run_dir / "state.json"
     algo = _algo_class(builtin(config, method))
-    if state_path.exists():
-        state = json.loads(state_path.read_text())
-        if state.get("config") != identity:
-            raise ValueError(
-                f"{tag} the checkpoint in {run_dir} was made with other settings (config {state.get('config')}, now "
-                f"{identity}): use another --out, or delete {run_dir} and this run's rows to restart it"
-            )
+    state = _checked_state(run_dir, identity, tag)
+    if state is not None:
         model = algo.load(run_dir / state["model"], env=train_env, device="cpu")
         model.load_replay_buffer(run_dir / state["buffer"])
         model._last_obs = None  # the env was rebuilt: learn() must reset it
