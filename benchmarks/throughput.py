@@ -19,12 +19,13 @@ Usage::
 
     python benchmarks/throughput.py [--env sb3_extract/KitchenMKBL-v0 | --env toy] [--steps 3000] [--sac-steps 300]
         [--rounds 5] [--library PATH | --decoder closed_loop] [--threads 1] [--device cpu] [--net-arch 256,256 --arg-layer 1]
-        [--single-sample]
+        [--per-skill-args | --single-sample]
 
 ``--net-arch`` / ``--arg-layer`` set PriorSAC's critics (default: its own, the authors' 5 x 256 with the argument at
-the input; ``256,256`` with ``--arg-layer 1`` is the 0.1 critic); ``--single-sample`` evaluates the critics at one
-sampled skill's argument for all heads (``per_skill_args=False``, the paper's single sample) instead of at one argument
-per skill, which costs K passes of the layers after the argument.
+the input; ``256,256`` with ``--arg-layer 1`` is the 0.1 critic). PriorSAC's default evaluates the critics at one
+sampled skill's argument for all heads (``per_skill_args=False``, the paper's single sample; ``--single-sample`` says so
+explicitly); ``--per-skill-args`` evaluates every head at its own skill's argument, which costs K passes of the layers
+after the argument.
 
 The last line printed is one JSON object with every number.
 """
@@ -108,8 +109,11 @@ def main() -> None:
                         help="decoder of the random library (ignored with --library)")
     parser.add_argument("--net-arch", default=None, help="PriorSAC critic layers, e.g. 256,256 (default: PriorSAC's)")
     parser.add_argument("--arg-layer", type=int, default=0, help="critic layer where the argument joins (0: input)")
-    parser.add_argument("--single-sample", action="store_true",
-                        help="PriorSAC(per_skill_args=False): one sampled skill's argument for all critic heads")
+    arguments = parser.add_mutually_exclusive_group()
+    arguments.add_argument("--per-skill-args", dest="per_skill_args", action="store_true", default=False,
+                           help="PriorSAC(per_skill_args=True): every critic head at its own skill's argument")
+    arguments.add_argument("--single-sample", dest="per_skill_args", action="store_false",
+                           help="PriorSAC(per_skill_args=False), the default: one sampled skill's argument for all heads")
     args = parser.parse_args()
     policy_kwargs: dict[str, Any] = {"arg_layer": args.arg_layer}
     if args.net_arch:
@@ -126,7 +130,7 @@ def main() -> None:
     raw_env = RawEnv(env_id, args.seed)
     inner = make_env(env_id)
     library = SkillLibrary.load(args.library) if args.library else paper_sized_library(inner, args.seed, args.decoder)
-    per_skill_args = not args.single_sample
+    per_skill_args = args.per_skill_args
     prior_sac = PriorSAC("SkillPolicy", SkillEnvWrapper(inner, library, gamma=0.99), seed=args.seed, device=args.device,
                          policy_kwargs=policy_kwargs, per_skill_args=per_skill_args)
     sac = SAC("MlpPolicy", make_env(env_id), seed=args.seed, device=args.device)  # both with default settings

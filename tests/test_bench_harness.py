@@ -43,7 +43,7 @@ def _load_script(name: str):
 
 _load_script("run.py")  # the command line; it puts benchmarks/ on sys.path for the harness package beside it
 from harness.config import builtin, load_config, milestones, parse_budgets  # noqa: E402
-from harness.evaluation import run_one  # noqa: E402
+from harness.evaluation import build_model, run_one  # noqa: E402
 from harness.report import final_table, report_table, write_report  # noqa: E402
 from harness.results import FINAL_COLUMNS, append_row, final_path, finished, read_rows  # noqa: E402
 from harness.sweep import extraction_key, prepare_dataset, prepare_extraction, run_dir  # noqa: E402
@@ -732,6 +732,22 @@ def test_variants_merge_over_their_base_and_are_checked(tmp_path):
         path.write_text(f"base_config: base.yaml\nvariants:\n{bad}\n")
         with pytest.raises(ValueError, match=message):
             load_config(path)
+
+
+def test_skill_rows_run_one_argument_per_skill_unless_their_section_says_otherwise(tmp_path):
+    # the rows measured before PriorSAC's default became the single sample keep running as they were measured
+    from sb3_extract.testing import PointGoalEnv, make_tiny_library
+    from sb3_extract.wrapper import SkillEnvWrapper
+
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    path = tmp_path / "single.yaml"
+    path.write_text("base_config: base.yaml\nvariants:\n  single: {base: extract, algo: {per_skill_args: false}}\n")
+    config = load_config(path)
+    point = PointGoalEnv(max_steps=10)
+    env = SkillEnvWrapper(point, make_tiny_library(point.observation_space, point.action_space, n_skills=2))
+    for method, per_skill_args in (("extract", True), ("single", False)):
+        model, _ = build_model(method, env, config, seed=0, dataset_path=None)
+        assert model.per_skill_args is per_skill_args, method
 
 
 def test_a_config_over_a_config_with_variants_keeps_its_own(tmp_path):

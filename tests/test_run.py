@@ -74,7 +74,7 @@ def test_learn_with_two_envs(tmp_path, vec_env_cls):
 @pytest.mark.parametrize(
     "kwargs",
     [
-        dict(per_skill_args=False),
+        dict(per_skill_args=True),
         dict(smdp=True),
         dict(kl_reduction="sum"),
         dict(alpha_z="auto_0.5", target_kl=0.5),
@@ -241,6 +241,7 @@ def test_authors_defaults():
     assert model.kl_reduction == "mean" and model.smdp is False and model.replay_buffer.smdp is False
     assert model.policy.net_arch == [256] * 5 and model.policy.arg_layer == 0
     assert model.learning_starts == 1000
+    assert model.per_skill_args is False  # the paper's single sample
 
 
 @pytest.mark.parametrize("arg_layer", [0, 1])
@@ -257,6 +258,22 @@ def test_critic_per_skill_matches_one_argument_per_call(arg_layer):
             # head d evaluated at z_d equals column d of the all-heads pass at z_d
             expected = critic(obs, z[:, d])[q_net_index][:, d]
             assert th.allclose(q_values[:, d], expected, atol=1e-6)
+
+
+@pytest.mark.parametrize("per_skill_args", [False, True])
+def test_argument_gradient_reaches_the_sampled_skill_or_every_skill(per_skill_args):
+    # min_i Q_i,d(s, z_d) for the actor: the single sample evaluates every head at ONE skill's argument, so the
+    # gradient of Q reaches one skill's argument mean per state; per skill, every skill's own argument
+    env = skill_env()
+    model = PriorSAC("SkillPolicy", env, seed=0, per_skill_args=per_skill_args, **FAST)
+    obs = th.as_tensor(np.stack([env.reset(seed=i)[0] for i in range(8)]))
+    dist = model.actor(obs)
+    dist.mean.retain_grad()
+    q_values = model._min_q(model.critic, obs, dist, single_skill=not per_skill_args)
+    assert q_values.shape == (8, 3)
+    q_values.sum().backward()
+    skills_with_gradient = (dist.mean.grad.abs().sum(dim=-1) > 0).sum(dim=-1)
+    assert skills_with_gradient.tolist() == [3 if per_skill_args else 1] * 8
 
 
 def test_logs_callbacks_and_progress_bar(tmp_path):
@@ -347,7 +364,8 @@ def greedy_return(model, env) -> float:
     return env.step(model.predict(obs, deterministic=True)[0])[1]
 
 
-def test_learning_sanity():
+@pytest.mark.parametrize("per_skill_args", [False, True])
+def test_learning_sanity(per_skill_args):
     library = make_tiny_library(FirstActionEnv.observation_space, FirstActionEnv.action_space, use_progress=False, seed=3)
     env = SkillEnvWrapper(FirstActionEnv(), library, gamma=0.9, max_skill_len=5)
     # the best return any (d, z) on a grid reaches
@@ -366,6 +384,7 @@ def test_learning_sanity():
         batch_size=32,
         gamma=0.9,
         learning_rate=3e-3,
+        per_skill_args=per_skill_args,
         policy_kwargs=dict(net_arch=[32, 32]),
     )
     before = greedy_return(model, env)

@@ -38,6 +38,10 @@ def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: in
     )
 
 
+# PriorSAC's per_skill_args where a config section does not set it (see build_model)
+HARNESS_PER_SKILL_ARGS = True
+
+
 def _algo_class(method: str) -> Any:
     if method in SKILL_METHODS:
         from sb3_extract.algos import PriorSAC
@@ -56,6 +60,9 @@ def build_model(method: str, env: Any, config: dict[str, Any], seed: int, datase
     if kind in SKILL_METHODS:
         from sb3_extract.algos import PriorSAC
 
+        # A run's identity hashes its config section, not PriorSAC's defaults: every row measured before the default
+        # became the single sample ran one argument per skill, and a new seed of those rows must run the same.
+        kwargs.setdefault("per_skill_args", HARNESS_PER_SKILL_ARGS)
         return PriorSAC("SkillPolicy", env, **kwargs), {}
     if kind == "sac":
         from stable_baselines3 import SAC

@@ -121,19 +121,24 @@ def refuse_normalized_observations(env: GymEnv | str) -> None:
 class PriorSAC(OffPolicyAlgorithm):
     """
     Prior-regularised hybrid SAC over skills (EXTRACT, Zhang et al., CoRL 2024, https://arxiv.org/abs/2406.17768),
-    discrete-SAC style over the skill id (Christodoulou 2019, https://arxiv.org/abs/1910.07207) with one argument
-    per skill as in MAPLE (Nasiriany et al. 2022, https://arxiv.org/abs/2110.03655).
+    discrete-SAC style over the skill id (Christodoulou 2019, https://arxiv.org/abs/1910.07207); optionally with one
+    argument per skill as in MAPLE (Nasiriany et al. 2022, https://arxiv.org/abs/2110.03655).
 
     The env must be wrapped by :class:`~sb3_extract.wrapper.SkillEnvWrapper`: its action is a skill ``d`` and
     an argument ``z`` that the library's frozen decoder runs for ``tau`` low-level steps. ``VecNormalize`` may
     normalise rewards but not observations (see :func:`refuse_normalized_observations`). The policy
-    ``pi(d, z | s) = pi_d(d|s) pi_z(z|s,d)`` starts as a copy of the priors ``p_d``, ``p_z``; with
-    ``z_d ~ pi_z(.|s,d)`` sampled for every skill (``per_skill_args=True``) the soft value is the exact expectation
+    ``pi(d, z | s) = pi_d(d|s) pi_z(z|s,d)`` starts as a copy of the priors ``p_d``, ``p_z``. The soft value weights
+    the K critic heads exactly over the skills,
 
     .. math::
 
         V(s) = \\sum_d \\pi_d(d|s) [ \\min_i Q_{i,d}(s, z_d) - \\alpha_z KL(\\pi_z(.|s,d) \\| p_z(.|s,d)) ]
                - \\alpha_d KL(\\pi_d(.|s) \\| p_d(.|s))
+
+    where, by default (``per_skill_args=False``, the paper's and the authors' single sample), every head is evaluated
+    at ONE argument ``z_d = z ~ pi_z(.|s,d')`` of one sampled skill ``d' ~ pi_d(.|s)`` (one critic pass per update;
+    only that skill's argument gets the gradient of Q), and with ``per_skill_args=True`` (MAPLE-style) at an argument
+    ``z_d ~ pi_z(.|s,d)`` of its own skill (K critic passes: every skill's argument learns from its own head).
 
     The actor minimises ``-V(s)``; each critic regresses ``Q_{i,d}(s, z)`` at the STORED ``(d, z)`` on
     ``y = r + discount (1 - done) V'(s')`` (``V'`` with the target critics).
@@ -179,8 +184,10 @@ class PriorSAC(OffPolicyAlgorithm):
     :param target_kl: target of the expected argument KL ``E_d KL_z,d`` when ``alpha_z`` is auto-tuned, on the scale
         of ``kl_reduction`` (per argument dim with ``"mean"``)
     :param kl_reduction: ``"mean"`` (the authors' scale) or ``"sum"`` over skills and argument dims (see above)
-    :param per_skill_args: sample one argument for every skill and weight exactly (True), or one ``d ~ pi_d`` and its
-        argument for all critic heads (False, the paper's version)
+    :param per_skill_args: evaluate every critic head at its own skill's sampled argument (True, MAPLE-style, K critic
+        passes per update), or all heads at the argument of one sampled skill ``d ~ pi_d`` (False, the paper's and the
+        authors' version and the default: one pass; with K = 21 kitchen skills 4-5x less wall-clock per env step, and
+        no worse in RL, see ``docs/benchmarks.md``)
     :param smdp: semi-MDP discounting (see above; default False, the authors' per-decision discount)
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
     :param overlap_updates: run the gradient updates due after a rollout in a worker thread while the next skills
@@ -227,7 +234,7 @@ class PriorSAC(OffPolicyAlgorithm):
         target_kl: float = 5.0,
         target_kl_d: float = 0.05,
         kl_reduction: str = "mean",
-        per_skill_args: bool = True,
+        per_skill_args: bool = False,
         smdp: bool = False,
         target_update_interval: int = 1,
         overlap_updates: bool = True,
