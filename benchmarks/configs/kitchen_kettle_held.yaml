@@ -52,3 +52,6 @@ variants:
   # critic (argument at the input) every update runs its four 256-wide layers after the input 21 times, and the
   # gamma-0.95 rows trained at 37-42 env steps/s (2,400-2,700 s per 100k, more than 1/3 of SAC's 2,991)
   extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false}}
+  # EXTRACT's own skills on this world with the RL settings of the row above: the default extraction (state
+  # embedder, K-means, K = 8 clusters) instead of the data's subtask labels, the same decoder inputs, budget and RL
+  extract_cl_no_qvel_12k_auto_alpha_d_gamma095_single_arg: {base: extract_cl, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false}}
