@@ -10,7 +10,7 @@ Run a sweep (method x seed), evaluating every ``--eval-every`` environment steps
 
     python benchmarks/run.py --methods extract,spirl,sac,bc_sac --seeds 0,1,2 --env-steps 300000 \\
         --eval-every 10000 --eval-episodes 5 [--dataset PATH] [--out benchmarks/results] [--jobs 2]
-    python benchmarks/run.py report [--out benchmarks/results]
+    python benchmarks/run.py report [--out benchmarks/results] [--table T[,T2]] [--methods M,...] [--name NAME]
 
 Each evaluation runs ``--eval-episodes`` episodes with the deterministic policy and as many with the stochastic one
 and appends one row to ``<out>/kitchen.csv``::
@@ -45,7 +45,9 @@ its plot and table). Variants that keep their base's ``pretrain``, ``cluster`` a
 
 ``report`` writes ``<out>/kitchen.png`` (mean +- std over seeds vs env steps, deterministic and stochastic panels)
 and ``<out>/kitchen.md`` (returns at 100k/300k/1M env steps, env steps to reach returns 1, 2, 3, training
-wall-clock and env steps/s).
+wall-clock and env steps/s). ``--methods`` keeps some rows; ``--table a,b --name NAME`` reports rows of several
+tables together as ``<out>/NAME.png`` and ``.md`` (a variant world's rows beside the main table's SAC and oracle,
+which do not use the data; a method in several tables takes its rows from the first, and the report says which).
 
 This file is the command line; the harness is the package beside it: ``harness/config.py`` (methods, variants, YAML,
 budgets), ``harness/sweep.py`` (shared stages, then the runs), ``harness/evaluation.py`` (one resumable run),
@@ -77,9 +79,16 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] == "report":
         parser = argparse.ArgumentParser(prog="run.py report", description="Plot and table of a finished sweep")
         parser.add_argument("--out", default="benchmarks/results", help="results folder holding <table>.csv")
-        parser.add_argument("--table", default=TASK, help="results table name (<table>.csv; e.g. ablations)")
+        parser.add_argument("--table", default=TASK,
+                            help="results table name (<table>.csv; e.g. ablations), or several separated by commas")
+        parser.add_argument("--methods", default=None, help="comma-separated methods to report (default: all rows)")
+        parser.add_argument("--name", default=None, help="report name, <out>/<name>.png and .md (default: the table's)")
         args = parser.parse_args(argv[1:])
-        png, md = write_report(Path(args.out), args.table)
+        methods = [m for m in args.methods.split(",") if m] if args.methods else None
+        try:
+            png, md = write_report(Path(args.out), args.table, methods, args.name)
+        except (ValueError, FileNotFoundError) as error:
+            parser.error(str(error))
         print(f"wrote {png} and {md}")
         return 0
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],

@@ -684,6 +684,31 @@ def test_final_table_by_hand(tmp_path):
     assert cells == ["extract", "300k", "20", "2", "2.50 +- 0.50", "1.50 +- 0.50", "0: 3.00, 1: 2.00"]
 
 
+def test_report_of_chosen_methods_from_several_tables(tmp_path):
+    # a variant world's rows beside the main table's SAC and oracle rows, which do not depend on the data
+    _write(tmp_path / "world.csv", [("extract", 0, 0, 2.0, 0), ("extract", 0, 100_000, 3.0, 500),
+                                    ("other", 0, 0, 1.0, 0)])
+    _write(tmp_path / "kitchen.csv", [("extract", 0, 0, 1.0, 0), ("sac", 0, 0, 0.0, 0), ("sac", 0, 100_000, 0.0, 50),
+                                      ("oracle", 0, 0, 3.9, 0)])
+    append_row(tmp_path / "world_final.csv", {"method": "extract", "seed": 0, "env_steps": 100_000, "return": 3.5,
+                                              "return_stochastic": 3.0, "return_std": 0, "return_stochastic_std": 0,
+                                              "episodes": 20, "eval_wall_s": 1, "config": "x"}, columns=FINAL_COLUMNS)
+    png, md = write_report(tmp_path, "world,kitchen", methods=["extract", "sac", "oracle"], name="world_main")
+    assert png == tmp_path / "world_main.png" and png.stat().st_size > 0
+    text = md.read_text()
+    assert "`world.csv`, `kitchen.csv` (extract from `world.csv`; sac, oracle from `kitchen.csv`)" in text
+    assert "From `world_final.csv`:" in text
+    extract = [line for line in text.splitlines() if line.startswith("| extract |")]
+    assert extract[0].split("|")[4].strip() == "3.00 +- 0.00 (n=1)"  # the world's extract, not the main table's
+    assert "| extract | 100k | 20 | 1 | 3.50 +- 0.00" in text
+    assert "| sac |" in text and "| oracle |" in text and "| other |" not in text
+    assert not (tmp_path / "world.md").exists()
+    for kwargs, message in ((dict(methods=["extract", "sac"], name=None), "needs a name"),
+                            (dict(methods=["extract", "nope"], name="x"), "No rows of nope")):
+        with pytest.raises(ValueError, match=message):
+            write_report(tmp_path, "world,kitchen", **kwargs)
+
+
 def test_sac_and_the_oracle_need_no_dataset(tmp_path):
     config = tmp_path / "tiny.yaml"
     config.write_text(TINY_CONFIG)

@@ -84,17 +84,47 @@ def final_table(rows: list[dict[str, str]]) -> list[str]:
     return lines
 
 
-def write_report(out: Path, table: str = TASK) -> tuple[Path, Path]:
-    """Plot and markdown table of ``<out>/<table>.csv`` (each written to a temporary name, then renamed)."""
+def _selected_rows(paths: list[Path], methods: list[str] | None) -> tuple[list[dict[str, str]], dict[str, Path]]:
+    """The rows of several tables, kept to ``methods`` if given; a method found in several tables takes its rows from
+    the first of them. Returns the rows and the table each method's rows came from."""
+    rows: list[dict[str, str]] = []
+    source: dict[str, Path] = {}
+    for path in paths:
+        table_rows = [row for row in read_rows(path) if methods is None or row["method"] in methods]
+        fresh = {row["method"] for row in table_rows} - set(source)
+        source.update({method: path for method in fresh})
+        rows += [row for row in table_rows if row["method"] in fresh]
+    return rows, source
+
+
+def write_report(out: Path, table: str = TASK, methods: list[str] | None = None, name: str | None = None
+                 ) -> tuple[Path, Path]:
+    """Plot and markdown table of ``<out>/<table>.csv`` (each written to a temporary name, then renamed).
+
+    :param table: a table name, or several separated by commas (e.g. a variant world's table and the main table's
+        SAC and oracle rows, which do not depend on the data); a method in several takes its rows from the first
+    :param methods: the methods to report (default: all of the tables' rows)
+    :param name: the report's name, ``<out>/<name>.png`` and ``.md`` (default: ``table``; required for several)
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    csv_path = out / f"{table}.csv"
-    rows = read_rows(csv_path)
+    tables = [t for t in table.split(",") if t]
+    if name is None:
+        if len(tables) != 1:
+            raise ValueError(f"A report of several tables ({table}) needs a name of its own: pass --name")
+        name = tables[0]
+    csv_paths = [out / f"{t}.csv" for t in tables]
+    rows, source = _selected_rows(csv_paths, methods)
     if not rows:
-        raise FileNotFoundError(f"No results in {csv_path}: run the sweep first (python benchmarks/run.py --methods ...)")
+        raise FileNotFoundError(f"No results in {', '.join(map(str, csv_paths))}"
+                                + (f" for {', '.join(methods)}" if methods else "")
+                                + ": run the sweep first (python benchmarks/run.py --methods ...)")
+    missing = sorted(set(methods or []) - {row["method"] for row in rows})
+    if missing:
+        raise ValueError(f"No rows of {', '.join(missing)} in {', '.join(map(str, csv_paths))}")
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
     panels = (("return", "deterministic policy"), ("return_stochastic", "stochastic policy"))
     for ax, (column, title) in zip(axes, panels, strict=True):
@@ -116,25 +146,31 @@ def write_report(out: Path, table: str = TASK) -> tuple[Path, Path]:
     axes[0].set_ylim(-0.1, 4.1)
     axes[0].set_ylabel("return (subtasks done, max 4): mean +- std over seeds")
     fig.tight_layout()
-    png = out / f"{table}.png"
-    tmp_png = out / f".{table}.png.tmp"
+    png = out / f"{name}.png"
+    tmp_png = out / f".{name}.png.tmp"
     fig.savefig(tmp_png, format="png", dpi=110)
     plt.close(fig)
     os.replace(tmp_png, png)
 
+    sources = ", ".join(f"`{path.name}`" for path in csv_paths)
+    if len(csv_paths) > 1:  # which table each method came from: the first that has it
+        sources += " (" + "; ".join(f"{', '.join(_ordered([m for m in source if source[m] == path]))} from "
+                                    f"`{path.name}`" for path in csv_paths if path in source.values()) + ")"
     lines = ["# Kitchen benchmark (microwave, kettle, bottom burner, light switch)", "",
-             f"From `{csv_path.name}` ({len(rows)} evaluations). `return`: mean over seeds of each seed's mean "
+             f"From {sources} ({len(rows)} evaluations). `return`: mean over seeds of each seed's mean "
              "undiscounted return; steps to a return: first evaluation whose seed-mean reaches it ('> N': not "
              "within the N env steps run, a lower bound). Training time excludes evaluations and offline stages.", "",
              "## Deterministic policy", "", *report_table(rows, "return"), "",
-             "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({table}.png)", ""]
-    final_rows = read_rows(final_path(csv_path))
+             "## Stochastic policy", "", *report_table(rows, "return_stochastic"), "", f"![returns]({name}.png)", ""]
+    # a method's final evaluations come from beside the table its milestone rows came from
+    final_rows = [row for path in csv_paths for row in read_rows(final_path(path)) if source.get(row["method"]) == path]
     if final_rows:
-        lines += ["## Final evaluation", "", f"From `{final_path(csv_path).name}`: each run at its budget, evaluated "
+        final_sources = ", ".join(f"`{final_path(path).name}`" for path in csv_paths if final_path(path).exists())
+        lines += ["## Final evaluation", "", f"From {final_sources}: each run at its budget, evaluated "
                   "once more with more episodes per policy mode on starts of their own (`run.py --final-episodes`); "
                   "mean +- std over seeds of each seed's mean return.", "", *final_table(final_rows), ""]
-    md = out / f"{table}.md"
-    tmp_md = out / f".{table}.md.tmp"
+    md = out / f"{name}.md"
+    tmp_md = out / f".{name}.md.tmp"
     tmp_md.write_text("\n".join(lines))
     os.replace(tmp_md, md)
     return png, md
