@@ -16,3 +16,5 @@ variants:
   extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95}}
   # the same over the replay-picked library above
   extract_cl_subtasks_parts3_no_qvel_18k_replay_picked_auto_alpha_d_gamma095: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 18000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, select_by: {replay_episodes: 10, every_epochs: 25}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95}}
+  # the kettle-held table's 3-of-4 row (its ..._gamma095_single_arg) on this data: one argument sample for all heads
+  extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false}}
