@@ -125,7 +125,12 @@ def write_report(out: Path, table: str = TASK, methods: list[str] | None = None,
     missing = sorted(set(methods or []) - {row["method"] for row in rows})
     if missing:
         raise ValueError(f"No rows of {', '.join(missing)} in {', '.join(map(str, csv_paths))}")
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    from matplotlib.ticker import FuncFormatter
+
+    # one legend below both panels: variant names are long, and a legend inside a panel would cover the curves
+    n_methods = len({row["method"] for row in rows})
+    legend_rows = -(-n_methods // 2)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5 + 0.3 * legend_rows), sharey=True)
     panels = (("return", "deterministic policy"), ("return_stochastic", "stochastic policy"))
     for ax, (column, title) in zip(axes, panels, strict=True):
         curves = _curves(rows, column)
@@ -141,11 +146,13 @@ def write_report(out: Path, table: str = TASK, methods: list[str] | None = None,
             ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
         ax.set_title(f"Kitchen MKBL, {title}")
         ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda steps, _: _fmt_steps(steps) if steps > 0 else "0"))
         ax.grid(alpha=0.3)
-        ax.legend()
     axes[0].set_ylim(-0.1, 4.1)
-    axes[0].set_ylabel("return (subtasks done, max 4): mean +- std over seeds")
-    fig.tight_layout()
+    axes[0].set_ylabel("return (subtasks done, max 4)\nmean +- std over seeds")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize="small", frameon=False)
+    fig.tight_layout(rect=(0, 0.055 * legend_rows / (1 + 0.065 * legend_rows), 1, 1))
     png = out / f"{name}.png"
     tmp_png = out / f".{name}.png.tmp"
     fig.savefig(tmp_png, format="png", dpi=110)
