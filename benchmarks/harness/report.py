@@ -129,8 +129,8 @@ def write_report(out: Path, table: str = TASK, methods: list[str] | None = None,
 
     # one legend below both panels: variant names are long, and a legend inside a panel would cover the curves
     n_methods = len({row["method"] for row in rows})
-    legend_rows = -(-n_methods // 2)
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5 + 0.3 * legend_rows), sharey=True)
+    legend_inches = 0.18 * -(-n_methods // 2) + 0.25
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5 + legend_inches), sharey=True)
     panels = (("return", "deterministic policy"), ("return_stochastic", "stochastic policy"))
     for ax, (column, title) in zip(axes, panels, strict=True):
         curves = _curves(rows, column)
@@ -152,7 +152,7 @@ def write_report(out: Path, table: str = TASK, methods: list[str] | None = None,
     axes[0].set_ylabel("return (subtasks done, max 4)\nmean +- std over seeds")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=2, fontsize="small", frameon=False)
-    fig.tight_layout(rect=(0, 0.055 * legend_rows / (1 + 0.065 * legend_rows), 1, 1))
+    fig.tight_layout(rect=(0, legend_inches / (4.5 + legend_inches), 1, 1))
     png = out / f"{name}.png"
     tmp_png = out / f".{name}.png.tmp"
     fig.savefig(tmp_png, format="png", dpi=110)
