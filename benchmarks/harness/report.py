@@ -97,34 +97,12 @@ def _selected_rows(paths: list[Path], methods: list[str] | None) -> tuple[list[d
     return rows, source
 
 
-def write_report(out: Path, table: str = TASK, methods: list[str] | None = None, name: str | None = None
-                 ) -> tuple[Path, Path]:
-    """Plot and markdown table of ``<out>/<table>.csv`` (each written to a temporary name, then renamed).
-
-    :param table: a table name, or several separated by commas (e.g. a variant world's table and the main table's
-        SAC and oracle rows, which do not depend on the data); a method in several takes its rows from the first
-    :param methods: the methods to report (default: all of the tables' rows)
-    :param name: the report's name, ``<out>/<name>.png`` and ``.md`` (default: ``table``; required for several)
-    """
+def _plot_curves(rows: list[dict[str, str]], png: Path) -> None:
+    """Mean +- std over seeds vs env steps, deterministic and stochastic panels (written to a temporary name first)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    tables = [t for t in table.split(",") if t]
-    if name is None:
-        if len(tables) != 1:
-            raise ValueError(f"A report of several tables ({table}) needs a name of its own: pass --name")
-        name = tables[0]
-    csv_paths = [out / f"{t}.csv" for t in tables]
-    rows, source = _selected_rows(csv_paths, methods)
-    if not rows:
-        raise FileNotFoundError(f"No results in {', '.join(map(str, csv_paths))}"
-                                + (f" for {', '.join(methods)}" if methods else "")
-                                + ": run the sweep first (python benchmarks/run.py --methods ...)")
-    missing = sorted(set(methods or []) - {row["method"] for row in rows})
-    if missing:
-        raise ValueError(f"No rows of {', '.join(missing)} in {', '.join(map(str, csv_paths))}")
     from matplotlib.ticker import FuncFormatter
 
     # one legend below both panels: variant names are long, and a legend inside a panel would cover the curves
@@ -153,11 +131,37 @@ def write_report(out: Path, table: str = TASK, methods: list[str] | None = None,
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=2, fontsize="small", frameon=False)
     fig.tight_layout(rect=(0, legend_inches / (4.5 + legend_inches), 1, 1))
-    png = out / f"{name}.png"
-    tmp_png = out / f".{name}.png.tmp"
+    tmp_png = png.with_name(f".{png.name}.tmp")
     fig.savefig(tmp_png, format="png", dpi=110)
     plt.close(fig)
     os.replace(tmp_png, png)
+
+
+def write_report(out: Path, table: str = TASK, methods: list[str] | None = None, name: str | None = None
+                 ) -> tuple[Path, Path]:
+    """Plot and markdown table of ``<out>/<table>.csv`` (each written to a temporary name, then renamed).
+
+    :param table: a table name, or several separated by commas (e.g. a variant world's table and the main table's
+        SAC and oracle rows, which do not depend on the data); a method in several takes its rows from the first
+    :param methods: the methods to report (default: all of the tables' rows)
+    :param name: the report's name, ``<out>/<name>.png`` and ``.md`` (default: ``table``; required for several)
+    """
+    tables = [t for t in table.split(",") if t]
+    if name is None:
+        if len(tables) != 1:
+            raise ValueError(f"A report of several tables ({table}) needs a name of its own: pass --name")
+        name = tables[0]
+    csv_paths = [out / f"{t}.csv" for t in tables]
+    rows, source = _selected_rows(csv_paths, methods)
+    if not rows:
+        raise FileNotFoundError(f"No results in {', '.join(map(str, csv_paths))}"
+                                + (f" for {', '.join(methods)}" if methods else "")
+                                + ": run the sweep first (python benchmarks/run.py --methods ...)")
+    missing = sorted(set(methods or []) - {row["method"] for row in rows})
+    if missing:
+        raise ValueError(f"No rows of {', '.join(missing)} in {', '.join(map(str, csv_paths))}")
+    png = out / f"{name}.png"
+    _plot_curves(rows, png)
 
     sources = ", ".join(f"`{path.name}`" for path in csv_paths)
     if len(csv_paths) > 1:  # which table each method came from: the first that has it
