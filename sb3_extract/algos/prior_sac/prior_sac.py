@@ -187,7 +187,7 @@ class PriorSAC(OffPolicyAlgorithm):
     :param per_skill_args: evaluate every critic head at its own skill's sampled argument (True, MAPLE-style, K critic
         passes per update), or all heads at the argument of one sampled skill ``d ~ pi_d`` (False, the paper's and the
         authors' version and the default: one pass; with K = 21 kitchen skills 4-5x less wall-clock per env step, and
-        no worse in RL, see ``docs/benchmarks.md``)
+        not shown worse in RL, see ``docs/benchmarks.md``)
     :param smdp: semi-MDP discounting (see above; default False, the authors' per-decision discount)
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
     :param overlap_updates: run the gradient updates due after a rollout in a worker thread while the next skills
