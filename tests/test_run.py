@@ -269,7 +269,7 @@ def test_argument_gradient_reaches_the_sampled_skill_or_every_skill(per_skill_ar
     obs = th.as_tensor(np.stack([env.reset(seed=i)[0] for i in range(8)]))
     dist = model.actor(obs)
     dist.mean.retain_grad()
-    q_values = model._min_q(model.critic, obs, dist, single_skill=not per_skill_args)
+    q_values = model._min_q(model.critic, obs, dist)
     assert q_values.shape == (8, 3)
     q_values.sum().backward()
     skills_with_gradient = (dist.mean.grad.abs().sum(dim=-1) > 0).sum(dim=-1)

@@ -38,6 +38,8 @@ def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: in
     )
 
 
+# a run's checkpoint state (the commit point of a checkpoint: written last)
+STATE_FILE = "state.json"
 # PriorSAC's per_skill_args where a config section does not set it (see build_model)
 HARNESS_PER_SKILL_ARGS = True
 
@@ -111,7 +113,7 @@ def save_checkpoint(run_dir: Path, model: Any, state: dict[str, Any], milestone:
     os.replace(run_dir / f"tmp_{buffer_name}", run_dir / buffer_name)
     state = {**state, "milestone": milestone, "env_steps": int(model.num_timesteps), "model": model_name,
              "buffer": buffer_name}
-    _write_json(run_dir / "state.json", state)
+    _write_json(run_dir / STATE_FILE, state)
     for old in list(run_dir.glob("model_*.zip")) + list(run_dir.glob("buffer_*.pkl")):
         if old.name not in (model_name, buffer_name):
             old.unlink()
@@ -207,7 +209,7 @@ def _run_env(task: dict[str, Any], config: dict[str, Any], method: str, env_seed
 
 def _checked_state(run_dir: Path, identity: str, tag: str) -> dict[str, Any] | None:
     """The run's checkpoint state (None before its first checkpoint); refuses one made with other settings."""
-    state_path = run_dir / "state.json"
+    state_path = run_dir / STATE_FILE
     if not state_path.exists():
         return None
     state = json.loads(state_path.read_text())
@@ -268,7 +270,7 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
                     run_dir: Path, points: list[int], todo: list[int], tag: str, identity: str, train_env: Any,
                     eval_env: Any) -> str:
     """Load or build the model, then train to each milestone, checkpoint and evaluate."""
-    state_path = run_dir / "state.json"
+    state_path = run_dir / STATE_FILE
     algo = _algo_class(builtin(config, method))
     state = _checked_state(run_dir, identity, tag)
     if state is not None:

@@ -429,12 +429,13 @@ class PriorSAC(OffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     # ------------------------------------------------------------------ update
-    def _min_q(self, critic: SkillCritic, obs: Any, dist: SkillDistribution, single_skill: bool) -> th.Tensor:
-        """``min_i Q_{i,d}(s, z_d)`` (B, K) with ``z_d ~ pi_z(.|s,d)``: one argument per skill, or one for all heads."""
-        if single_skill:
-            q_values = critic(obs, dist.rsample_arg(dist.sample_skills()))
-        else:
+    def _min_q(self, critic: SkillCritic, obs: Any, dist: SkillDistribution) -> th.Tensor:
+        """``min_i Q_{i,d}(s, z_d)`` (B, K): ``z_d ~ pi_z(.|s,d)`` per skill (``per_skill_args``), or every head at the
+        argument of one sampled skill."""
+        if self.per_skill_args:
             q_values = critic.per_skill(obs, dist.rsample_args())
+        else:
+            q_values = critic(obs, dist.rsample_arg(dist.sample_skills()))
         return th.stack(q_values, dim=0).min(dim=0).values
 
     def _kl_weight_step(self, name: str, divergence: th.Tensor, target: float, update: bool) -> th.Tensor:
@@ -460,7 +461,6 @@ class PriorSAC(OffPolicyAlgorithm):
         self._update_learning_rate(optimizers)
 
         actor_losses, critic_losses, kl_skills, kl_args, alpha_zs, alpha_ds, entropies = [], [], [], [], [], [], []
-        single_skill = not self.per_skill_args
         # the critics alone until actor_learning_starts: they learn the values of the policy as it starts
         update_actor = self.num_timesteps >= self.actor_learning_starts
         for gradient_step in range(gradient_steps):
@@ -492,7 +492,7 @@ class PriorSAC(OffPolicyAlgorithm):
             # critic target y = r + discount (1 - done) V'(s'), V' with the target critics
             with th.no_grad():
                 next_kl_skill, next_kl_arg = next_dist.kl(next_prior, self.kl_reduction)
-                next_q = self._min_q(self.critic_target, data.next_observations, next_dist, single_skill)
+                next_q = self._min_q(self.critic_target, data.next_observations, next_dist)
                 next_values = soft_skill_value(next_dist.logits, next_q, next_kl_arg, next_kl_skill, alpha_d, alpha_z)
                 targets = critic_target(data.rewards, data.dones, discounts, next_values)
 
@@ -505,7 +505,7 @@ class PriorSAC(OffPolicyAlgorithm):
             # actor loss sum_d pi_d [ -min_i Q_i,d(s, z_d) + alpha_z KL_z,d ] + alpha_d KL_d (critics frozen here)
             if update_actor:
                 self.critic.requires_grad_(False)
-                q_pi = self._min_q(self.critic, data.observations, dist, single_skill)
+                q_pi = self._min_q(self.critic, data.observations, dist)
                 loss_pi = actor_loss(dist.logits, q_pi, kl_arg, kl_skill, alpha_d, alpha_z)
                 self.critic.requires_grad_(True)
                 self.actor.optimizer.zero_grad()
