@@ -13,6 +13,7 @@ from sb3_extract.algos.losses import (
     critic_target,
     gaussian_kl,
     skill_expectation,
+    skill_ratio_floor_penalty,
     soft_skill_value,
 )
 
@@ -89,6 +90,30 @@ def test_actor_loss_gradient_moves_toward_better_skill():
     assert logits.grad is not None
     # descending the loss raises the logit of skill 1 (higher Q) and lowers skill 0
     assert logits.grad[0, 1] < 0 < logits.grad[0, 0]
+
+
+def test_skill_ratio_floor_penalty_by_hand():
+    # pi_d / p_d = (1.5, 0.5): no skill is below a floor of 0.25; with a floor of 0.6 skill 1 is ln(0.6 / 0.5) nats below
+    assert skill_ratio_floor_penalty(PI_LOGITS, PRIOR_LOGITS, 0.25).item() == 0.0
+    assert skill_ratio_floor_penalty(PI_LOGITS, PRIOR_LOGITS, 0.6).item() == pytest.approx(math.log(0.6 / 0.5), abs=1e-6)
+    with pytest.raises(ValueError, match="floor"):
+        skill_ratio_floor_penalty(PI_LOGITS, PRIOR_LOGITS, 1.0)
+    with pytest.raises(ValueError, match="prior_logits"):
+        skill_ratio_floor_penalty(PI_LOGITS, th.zeros(1, 3), 0.5)
+
+
+def test_skill_ratio_floor_keeps_a_saturated_softmax_recoverable():
+    # pi_d saturated on skill 0 (50 nats), the prior on skill 1: the KL's gradient w.r.t. the logits is ~e^-50, the
+    # floor's on skill 1 is ~1, toward the prior
+    logits = th.tensor([[50.0, 0.0, 0.0]], requires_grad=True)
+    prior = th.log(th.tensor([[0.05, 0.9, 0.05]]))
+    categorical_kl(logits, prior).sum().backward()
+    assert logits.grad is not None and logits.grad.abs().max().item() < 1e-15
+    logits.grad = None
+    skill_ratio_floor_penalty(logits, prior, 1e-4).backward()
+    assert logits.grad is not None
+    assert logits.grad[0, 1].item() == pytest.approx(-1.0, abs=1e-6)  # descending raises the prior's skill
+    assert logits.grad[0, 0].item() == pytest.approx(2.0, abs=1e-6)  # and lowers the saturated one
 
 
 def test_critic_target_by_hand():

@@ -75,6 +75,7 @@ def test_learn_with_two_envs(tmp_path, vec_env_cls):
     "kwargs",
     [
         dict(per_skill_args=True),
+        dict(skill_ratio_floor=1e-3),
         dict(smdp=True),
         dict(kl_reduction="sum"),
         dict(alpha_z="auto_0.5", target_kl=0.5),

@@ -52,6 +52,11 @@ variants:
   # critic (argument at the input) every update runs its four 256-wide layers after the input 21 times, and the
   # gamma-0.95 rows trained at 37-42 env steps/s (2,400-2,700 s per 100k, more than 1/3 of SAC's 2,991)
   extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false}}
+  # as ..._single_arg with every skill kept within a ratio 1e-4 of its prior (PriorSAC's skill_ratio_floor): seed 3
+  # of that row sat on a skill of prior 0.005 with pi 1.000000 from 70k to 300k while alpha_d climbed to 11.3, the
+  # gradients through its saturated softmax ~e^-50 (experiments/single_sample_default_2026-12-24 section 4); continued
+  # from its 300k checkpoint with the floor it was back on the prior's skill within 10k (experiments/skill_floor_2026-12-24)
+  extract_cl_subtasks_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg_floor4: {base: extract_cl, skills_from: subtasks, parts: 3, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false, skill_ratio_floor: 1.0e-4}}
   # EXTRACT's own skills on this world with the RL settings of the row above: the default extraction (state
   # embedder, K-means, K = 8 clusters) instead of the data's subtask labels, the same decoder inputs, budget and RL
   extract_cl_no_qvel_12k_auto_alpha_d_gamma095_single_arg: {base: extract_cl, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false}}

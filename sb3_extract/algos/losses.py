@@ -22,6 +22,8 @@ weights: ``alpha * mean-KL == (alpha / K) * sum-KL`` for the skill term and ``(a
 
 from __future__ import annotations
 
+import math
+
 import torch as th
 from torch.nn import functional as F
 
@@ -153,6 +155,30 @@ def actor_loss(
     Shapes as in :func:`soft_skill_value`; returns a scalar.
     """
     return -soft_skill_value(skill_logits, q_values, kl_arg, kl_skill, alpha_d, alpha_z).mean()
+
+
+def skill_ratio_floor_penalty(skill_logits: th.Tensor, prior_logits: th.Tensor, floor: float) -> th.Tensor:
+    """
+    Hinge penalty that keeps every skill's probability within a ratio ``floor`` of the prior's:
+
+    ``L_floor = E_s sum_d max(0, log(floor) - [log pi_d(d|s) - log p_d(d|s)])``
+
+    zero while ``pi_d(d|s) >= floor * p_d(d|s)`` for every skill. It keeps the skill softmax where its gradients
+    live: the KL's and the value's gradients w.r.t. the logit of an unchosen skill scale with that skill's
+    probability and vanish once the softmax saturates on one skill, whereas ``d log pi_d(d|s) / d logit_d =
+    1 - pi_d(d|s)`` stays near 1 for exactly those skills.
+
+    :param skill_logits: logits of the skill policy ``pi_d(.|s)``, shape (B, K)
+    :param prior_logits: logits of the skill prior ``p_d(.|s)`` (no gradient is taken through them), shape (B, K)
+    :param floor: the smallest allowed ratio ``pi_d / p_d``, in (0, 1)
+    :return: scalar penalty (batch mean)
+    """
+    _check_shape("skill_logits", skill_logits, (None, None))
+    _check_shape("prior_logits", prior_logits, tuple(skill_logits.shape))
+    if not 0.0 < floor < 1.0:
+        raise ValueError(f"floor must lie in (0, 1), got {floor}")
+    log_ratio = F.log_softmax(skill_logits, dim=-1) - F.log_softmax(prior_logits.detach(), dim=-1)
+    return F.relu(math.log(floor) - log_ratio).sum(dim=-1).mean()
 
 
 def critic_target(

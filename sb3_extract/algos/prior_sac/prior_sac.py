@@ -33,6 +33,7 @@ from sb3_extract.algos.losses import (
     critic_loss,
     critic_target,
     skill_expectation,
+    skill_ratio_floor_penalty,
     soft_skill_value,
 )
 from sb3_extract.algos.prior_sac.policies import (
@@ -140,7 +141,8 @@ class PriorSAC(OffPolicyAlgorithm):
     only that skill's argument gets the gradient of Q), and with ``per_skill_args=True`` (MAPLE-style) at an argument
     ``z_d ~ pi_z(.|s,d)`` of its own skill (K critic passes: every skill's argument learns from its own head).
 
-    The actor minimises ``-V(s)``; each critic regresses ``Q_{i,d}(s, z)`` at the STORED ``(d, z)`` on
+    The actor minimises ``-V(s)`` (plus, with ``skill_ratio_floor = f``, the hinge
+    ``sum_d max(0, log f - log(pi_d(d|s) / p_d(d|s)))``); each critic regresses ``Q_{i,d}(s, z)`` at the STORED ``(d, z)`` on
     ``y = r + discount (1 - done) V'(s')`` (``V'`` with the target critics).
 
     Defaults are the authors' (``jesbu1/extract``, kitchen): the plain reward sum of the skill and ``discount =
@@ -188,6 +190,10 @@ class PriorSAC(OffPolicyAlgorithm):
         passes per update), or all heads at the argument of one sampled skill ``d ~ pi_d`` (False, the paper's and the
         authors' version and the default: one pass; with K = 21 kitchen skills 4-5x less wall-clock per env step, and
         not shown worse in RL, see ``docs/benchmarks.md``)
+    :param skill_ratio_floor: keep ``pi_d(d|s) >= skill_ratio_floor * p_d(d|s)`` for every skill with a hinge penalty
+        in the actor loss (:func:`~sb3_extract.algos.losses.skill_ratio_floor_penalty`, one unit of loss per nat
+        below the floor), so that the skill softmax cannot saturate on one skill where the gradients of the value
+        and of the KL vanish and no ``alpha_d`` brings it back (None: no floor, the authors' objective)
     :param smdp: semi-MDP discounting (see above; default False, the authors' per-decision discount)
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
     :param overlap_updates: run the gradient updates due after a rollout in a worker thread while the next skills
@@ -235,6 +241,7 @@ class PriorSAC(OffPolicyAlgorithm):
         target_kl_d: float = 0.05,
         kl_reduction: str = "mean",
         per_skill_args: bool = False,
+        skill_ratio_floor: float | None = None,
         smdp: bool = False,
         target_update_interval: int = 1,
         overlap_updates: bool = True,
@@ -288,6 +295,11 @@ class PriorSAC(OffPolicyAlgorithm):
             raise ValueError(f"kl_reduction must be one of {KL_REDUCTIONS}, got {kl_reduction!r}")
         self.kl_reduction = kl_reduction
         self.per_skill_args = per_skill_args
+        if skill_ratio_floor is not None and not 0.0 < float(skill_ratio_floor) < 1.0:
+            raise ValueError(
+                f"skill_ratio_floor must lie in (0, 1) (the smallest allowed pi_d / p_d), or be None, got {skill_ratio_floor}"
+            )
+        self.skill_ratio_floor = None if skill_ratio_floor is None else float(skill_ratio_floor)
         self.smdp = smdp
         self.target_update_interval = target_update_interval
         self.overlap_updates = overlap_updates
@@ -461,6 +473,7 @@ class PriorSAC(OffPolicyAlgorithm):
         self._update_learning_rate(optimizers)
 
         actor_losses, critic_losses, kl_skills, kl_args, alpha_zs, alpha_ds, entropies = [], [], [], [], [], [], []
+        floor_penalties: list[float] = []
         # the critics alone until actor_learning_starts: they learn the values of the policy as it starts
         update_actor = self.num_timesteps >= self.actor_learning_starts
         for gradient_step in range(gradient_steps):
@@ -507,6 +520,10 @@ class PriorSAC(OffPolicyAlgorithm):
                 self.critic.requires_grad_(False)
                 q_pi = self._min_q(self.critic, data.observations, dist)
                 loss_pi = actor_loss(dist.logits, q_pi, kl_arg, kl_skill, alpha_d, alpha_z)
+                if self.skill_ratio_floor is not None:
+                    floor_penalty = skill_ratio_floor_penalty(dist.logits, prior.logits, self.skill_ratio_floor)
+                    loss_pi = loss_pi + floor_penalty
+                    floor_penalties.append(floor_penalty.item())
                 self.critic.requires_grad_(True)
                 self.actor.optimizer.zero_grad()
                 loss_pi.backward()
@@ -525,6 +542,8 @@ class PriorSAC(OffPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         if actor_losses:
             self.logger.record("train/actor_loss", np.mean(actor_losses))
+        if floor_penalties:
+            self.logger.record("train/skill_floor_penalty", np.mean(floor_penalties))
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         self.logger.record("train/kl_skill", np.mean(kl_skills))
         self.logger.record("train/kl_arg", np.mean(kl_args))
