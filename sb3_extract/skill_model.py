@@ -338,6 +338,11 @@ class DecoderState:
     hidden: th.Tensor
     cell: th.Tensor
     step: int = 0
+    obs_weight: th.Tensor | None = None
+    """(4H, F) closed loop: the gates' weights of the step's observation features (:meth:`SkillDecoder.begin` only)."""
+    head_weight: th.Tensor | None = None
+    """(A + 1, H) the action and progress heads in one matrix (:meth:`SkillDecoder.begin` only), with ``head_bias``."""
+    head_bias: th.Tensor | None = None
 
 
 class SkillDecoder(nn.Module):
@@ -483,7 +488,10 @@ class SkillDecoder(nn.Module):
         state.step += 1
         return state.hidden
 
-    @th.no_grad()
+    # Execution runs one step per env step, where a closed-loop decoder's torch calls are most of its cost: begin()
+    # prepares what every step reuses (the observation's gate weights as one contiguous matrix, both heads in one), and
+    # both run in inference mode.
+    @th.inference_mode()
     def begin(
         self, z: th.Tensor, skill: th.Tensor, cond: th.Tensor | None = None, prev_action: th.Tensor | None = None
     ) -> DecoderState:
@@ -491,21 +499,28 @@ class SkillDecoder(nn.Module):
 
         :param prev_action: (B, A) the action executed just before (used with ``start_from_previous_action``)
         """
-        return self._begin(self._static_inputs(z, skill, cond), self._first_fed_back(prev_action, z))
+        state = self._begin(self._static_inputs(z, skill, cond), self._first_fed_back(prev_action, z))
+        if self.obs_encoder is not None:
+            state.obs_weight = self._obs_weights().contiguous()  # a column slice: F.linear would copy it every step
+        state.head_weight = th.cat([self.action_head.weight, self.progress_head.weight])
+        state.head_bias = th.cat([self.action_head.bias, self.progress_head.bias])
+        return state
 
-    @th.no_grad()
+    @th.inference_mode()
     def advance(self, state: DecoderState, obs: TensorObs | None = None) -> tuple[th.Tensor, th.Tensor]:
         """The next action (B, A) and predicted progress (B,) of skills begun with :meth:`begin`.
 
         :param obs: closed loop only: the current observation (B, ...) or a dict of those
         """
+        if state.head_weight is None:
+            raise ValueError("advance() continues a state made by begin()")
         obs_gates = None
-        if self.closed_loop:
+        if self.obs_encoder is not None:
             if obs is None:
                 raise ValueError("A closed-loop decoder needs the current observation at every step")
-            obs_gates = F.linear(self._encode_obs(obs), self._obs_weights())
-        hidden = self._advance(state, obs_gates)
-        return self.action_head(hidden), self.progress_head(hidden).squeeze(-1)
+            obs_gates = F.linear(self._encode_obs(obs), state.obs_weight)
+        out = F.linear(self._advance(state, obs_gates), state.head_weight, state.head_bias)
+        return out[:, :-1], out[:, -1]
 
     @th.no_grad()
     def rollout(
