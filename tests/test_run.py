@@ -1,6 +1,7 @@
 """PriorSAC runs (sb3-contrib style): spaces, vec envs, options, callbacks, logging, and a learning sanity check."""
 
 import csv
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -89,6 +90,30 @@ def test_options(kwargs):
         assert model.log_alpha_z is not None
         # the weight moved from its initial value toward the target divergence
         assert not np.isclose(model.log_alpha_z.exp().item(), 0.5)
+
+
+@pytest.mark.parametrize("floor", [None, 1e-3])
+def test_skill_ratio_floor_brings_a_saturated_skill_choice_back(floor):
+    # the skill policy pushed 60 nats onto skill 0: without a floor its gradients are ~e^-60 and it stays there
+    # whatever the KL; with one it comes back to within the floor of the prior on every stored state
+    # (Adam at a higher learning rate than the default, so that 300 updates can undo 60 nats)
+    model = PriorSAC("SkillPolicy", skill_env(), seed=0, skill_ratio_floor=floor, learning_rate=1e-2, **FAST).learn(100)
+    with th.no_grad():
+        model.actor.skill_net.net[-1].bias[0] += 60.0
+    obs = th.as_tensor(model.replay_buffer.observations[: model.replay_buffer.size(), 0])
+
+    def smallest_log_ratio() -> float:
+        with th.no_grad():
+            log_pi = th.log_softmax(model.actor(obs).logits, dim=-1)
+            log_prior = th.log_softmax(model.policy.prior(obs).logits, dim=-1)
+        return float((log_pi - log_prior).min())
+
+    assert smallest_log_ratio() < -50
+    model.train(gradient_steps=300, batch_size=16)
+    if floor is None:
+        assert smallest_log_ratio() < -50
+    else:
+        assert smallest_log_ratio() > math.log(floor) - 0.5
 
 
 def test_overlapped_updates_match_sequential_count(tmp_path):
