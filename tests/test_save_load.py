@@ -32,7 +32,7 @@ def library_path(tmp_path):
 @pytest.mark.parametrize("alpha_z", [0.01, "auto"])
 def test_save_load_same_predictions(tmp_path, library_path, alpha_z):
     env = SkillEnvWrapper(Monitor(PointGoalEnv(max_steps=30)), library_path)
-    model = PriorSAC("SkillPolicy", env, seed=0, alpha_z=alpha_z, **FAST).learn(200)
+    model = PriorSAC("SkillPolicy", env, seed=0, alpha_z=alpha_z, skill_ratio_floor=1e-3, **FAST).learn(200)
     obs = observations(env)
     expected, _ = model.predict(obs, deterministic=True)
     model.save(tmp_path / "model.zip")
@@ -51,6 +51,7 @@ def test_save_load_same_predictions(tmp_path, library_path, alpha_z):
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], expected)
     for key, value in model.policy.state_dict().items():
         assert th.equal(value, loaded.policy.state_dict()[key]), key
+    assert loaded.skill_ratio_floor == 1e-3  # settings come back from the zip
     if alpha_z == "auto":
         assert loaded.log_alpha_z is not None and th.equal(loaded.log_alpha_z, model.log_alpha_z)
     # an explicit library path works too
