@@ -759,20 +759,23 @@ def test_variants_merge_over_their_base_and_are_checked(tmp_path):
             load_config(path)
 
 
-def test_skill_rows_run_one_argument_per_skill_unless_their_section_says_otherwise(tmp_path):
-    # the rows measured before PriorSAC's default became the single sample keep running as they were measured
+def test_skill_rows_keep_the_settings_they_were_measured_with_unless_their_section_says_otherwise(tmp_path):
+    # the rows measured before PriorSAC's defaults changed (the single sample, the skill-ratio floor) keep running as
+    # they were measured
     from sb3_extract.testing import PointGoalEnv, make_tiny_library
     from sb3_extract.wrapper import SkillEnvWrapper
 
     (tmp_path / "base.yaml").write_text(TINY_CONFIG)
     path = tmp_path / "single.yaml"
-    path.write_text("base_config: base.yaml\nvariants:\n  single: {base: extract, algo: {per_skill_args: false}}\n")
+    path.write_text("base_config: base.yaml\nvariants:\n"
+                    "  single: {base: extract, algo: {per_skill_args: false, skill_ratio_floor: 1.0e-3}}\n")
     config = load_config(path)
     point = PointGoalEnv(max_steps=10)
     env = SkillEnvWrapper(point, make_tiny_library(point.observation_space, point.action_space, n_skills=2))
-    for method, per_skill_args in (("extract", True), ("single", False)):
+    for method, per_skill_args, floor in (("extract", True, None), ("single", False, 1e-3)):
         model, _ = build_model(method, env, config, seed=0, dataset_path=None)
         assert model.per_skill_args is per_skill_args, method
+        assert model.skill_ratio_floor == floor, method
 
 
 def test_a_config_over_a_config_with_variants_keeps_its_own(tmp_path):

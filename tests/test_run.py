@@ -76,7 +76,7 @@ def test_learn_with_two_envs(tmp_path, vec_env_cls):
     "kwargs",
     [
         dict(per_skill_args=True),
-        dict(skill_ratio_floor=1e-3),
+        dict(skill_ratio_floor=None),
         dict(smdp=True),
         dict(kl_reduction="sum"),
         dict(alpha_z="auto_0.5", target_kl=0.5),
@@ -268,6 +268,7 @@ def test_authors_defaults():
     assert model.policy.net_arch == [256] * 5 and model.policy.arg_layer == 0
     assert model.learning_starts == 1000
     assert model.per_skill_args is False  # the paper's single sample
+    assert model.skill_ratio_floor == 1e-4  # not the authors': a floor that keeps the skill choice recoverable
 
 
 @pytest.mark.parametrize("arg_layer", [0, 1])

@@ -16,9 +16,10 @@ env:
 # 5 x 256 with the argument at the input, one update per decision); pretraining keeps the epoch with the best
 # held-out open-loop reconstruction (PretrainConfig.best_metric) within the authors' budget of ~50k gradient steps
 # (200 epochs x 10 cycles, batch 128), here capped at 24k.
-# One exception: the harness runs PriorSAC with per_skill_args: true (one argument per skill) unless a section says
-# false, because every row measured before PriorSAC's default became the paper's single sample ran so, and a run's
-# identity hashes this file's sections, not the algorithm's defaults (benchmarks/harness/evaluation.py).
+# Two exceptions: the harness runs PriorSAC with per_skill_args: true (one argument per skill) and skill_ratio_floor:
+# null (no floor) unless a section says otherwise, because every row measured before PriorSAC's defaults became the
+# paper's single sample and a floor of 1e-4 ran so, and a run's identity hashes this file's sections, not the
+# algorithm's defaults (HARNESS_PRIOR_SAC_DEFAULTS, benchmarks/harness/evaluation.py).
 extract:
   embedder: state
   cluster: {n_skills: 8, seed: 0}

@@ -40,8 +40,9 @@ def make_env(method: str, library: str | None, env_cfg: dict[str, Any], seed: in
 
 # a run's checkpoint state (the commit point of a checkpoint: written last)
 STATE_FILE = "state.json"
-# PriorSAC's per_skill_args where a config section does not set it (see build_model)
-HARNESS_PER_SKILL_ARGS = True
+# PriorSAC's settings where a config section does not set them: the defaults the rows were measured with, before
+# PriorSAC's own changed (per_skill_args: one argument per skill until the single sample; no skill-ratio floor)
+HARNESS_PRIOR_SAC_DEFAULTS: dict[str, Any] = {"per_skill_args": True, "skill_ratio_floor": None}
 
 
 def _algo_class(method: str) -> Any:
@@ -62,9 +63,9 @@ def build_model(method: str, env: Any, config: dict[str, Any], seed: int, datase
     if kind in SKILL_METHODS:
         from sb3_extract.algos import PriorSAC
 
-        # A run's identity hashes its config section, not PriorSAC's defaults: every row measured before the default
-        # became the single sample ran one argument per skill, and a new seed of those rows must run the same.
-        kwargs.setdefault("per_skill_args", HARNESS_PER_SKILL_ARGS)
+        # A run's identity hashes its config section, not PriorSAC's defaults: a new seed of a row measured before a
+        # default changed must run as that row's seeds did.
+        kwargs = {**HARNESS_PRIOR_SAC_DEFAULTS, **kwargs}
         return PriorSAC("SkillPolicy", env, **kwargs), {}
     if kind == "sac":
         from stable_baselines3 import SAC

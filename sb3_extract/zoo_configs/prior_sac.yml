@@ -37,6 +37,7 @@ sb3_extract/KitchenMKBL-v0:
   alpha_z: 0.01                     # weight of KL(pi_z || p_z), the argument prior (paper, kitchen)
   kl_reduction: mean                # the KLs averaged over skills / argument dims: the scale of the paper's alphas
   smdp: false                       # plain reward sum, gamma per decision (authors); true: gamma^tau, gamma per env step (~0.9996)
+  skill_ratio_floor: !!float 1e-4   # every skill keeps >= 1e-4 x its prior probability: a saturated skill choice can come back (null: the authors')
   policy_kwargs: "dict(net_arch=[256, 256, 256, 256, 256], arg_layer=0)"   # the authors' critic: 5 x 256, z at the input
 
 # Images instead of states (64x64, 4 stacked frames, the paper's setting) would add the pixel wrapper first and

@@ -193,7 +193,8 @@ class PriorSAC(OffPolicyAlgorithm):
     :param skill_ratio_floor: keep ``pi_d(d|s) >= skill_ratio_floor * p_d(d|s)`` for every skill with a hinge penalty
         in the actor loss (:func:`~sb3_extract.algos.losses.skill_ratio_floor_penalty`, one unit of loss per nat
         below the floor), so that the skill softmax cannot saturate on one skill where the gradients of the value
-        and of the KL vanish and no ``alpha_d`` brings it back (None: no floor, the authors' objective)
+        and of the KL vanish and no ``alpha_d`` brings it back (default 1e-4, measured on the kitchen in
+        ``docs/benchmarks.md``; None: no floor, the authors' objective)
     :param smdp: semi-MDP discounting (see above; default False, the authors' per-decision discount)
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
     :param overlap_updates: run the gradient updates due after a rollout in a worker thread while the next skills
@@ -241,7 +242,7 @@ class PriorSAC(OffPolicyAlgorithm):
         target_kl_d: float = 0.05,
         kl_reduction: str = "mean",
         per_skill_args: bool = False,
-        skill_ratio_floor: float | None = None,
+        skill_ratio_floor: float | None = 1e-4,
         smdp: bool = False,
         target_update_interval: int = 1,
         overlap_updates: bool = True,
