@@ -6,7 +6,10 @@ On one machine, in one run, in environment steps per second:
 (b) ``prior_sac_sps``: ``PriorSAC.learn`` through ``SkillEnvWrapper`` (decoder + policy + one update per decision);
 (c) ``sac_sps``: SB3 ``SAC("MlpPolicy")`` on the flat env (one update per env step).
 
-Also reported: ``prior_sac_sequential_sps``, PriorSAC with ``overlap_updates=False`` (updates between skills).
+Also reported: ``prior_sac_sequential_sps``, PriorSAC with ``overlap_updates=False`` (updates between skills), and
+``skill_execution_overhead_ms``: the wrapper's milliseconds per env step outside the inner env (decoder included),
+beside ``inner_env_step_ms``, the env's own under these skills' actions (different libraries drive the arm into
+different contacts, so the simulator's time per step differs between them).
 
 Targets: (b) >= 0.85 (a) and (b) >= 3 (c). (b) and (c) are timed after their warm-up (``learning_starts``), so the
 numbers are the steady state with updates. The three are measured in interleaved rounds and the medians reported
@@ -87,6 +90,39 @@ class RawEnv:
         return steps / (time.perf_counter() - start)
 
 
+class TimedEnv(gym.Wrapper):
+    """Counts the seconds spent in the inner env's ``step``."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.seconds = 0.0
+
+    def step(self, action: Any) -> Any:
+        start = time.perf_counter()
+        result = self.env.step(action)
+        self.seconds += time.perf_counter() - start
+        return result
+
+
+def skill_execution_overhead(env_id: str, library: SkillLibrary, steps: int, seed: int) -> dict[str, float]:
+    """Milliseconds per env step that ``SkillEnvWrapper`` spends outside the inner env (decoding, clipping, the
+    closed-loop decoder's step), with random skill actions, and the inner env's own milliseconds per step. The skills'
+    actions differ between libraries, and so does the simulator's time per step (contacts): this separates the
+    decoder's cost from the physics'."""
+    timed = TimedEnv(make_env(env_id))
+    wrapper = SkillEnvWrapper(timed, library, gamma=0.99)
+    wrapper.reset(seed=seed)
+    wrapper.action_space.seed(seed)
+    done_steps, start = 0, time.perf_counter()
+    while done_steps < steps:
+        _, _, terminated, truncated, info = wrapper.step(wrapper.action_space.sample())
+        done_steps += info["skill_steps"]
+        if terminated or truncated:
+            wrapper.reset()
+    total = time.perf_counter() - start
+    return {"overhead_ms": 1000 * (total - timed.seconds) / done_steps, "inner_ms": 1000 * timed.seconds / done_steps}
+
+
 def learner_sps(model: Any, steps: int) -> float:
     """Env steps/s of ``model.learn`` continued for ``steps`` more env steps."""
     before = model.num_timesteps
@@ -156,9 +192,12 @@ def main() -> None:
     ratio_raw = statistics.median(p / r for p, r in zip(rounds["prior_sac"], rounds["raw"], strict=True))
     ratio_sac = statistics.median(p / q for p, q in zip(rounds["prior_sac"], rounds["sac"], strict=True))
     mean_tau = float(np.mean(prior_sac._skill_len_buffer))
+    execution = skill_execution_overhead(env_id, library, args.steps, args.seed)
     print(f"(a) raw env: {raw:.1f} steps/s")
     print(f"(b) PriorSAC: {prior_sps:.1f} env steps/s (mean skill length {mean_tau:.1f})")
     print(f"(c) SB3 SAC: {sac_sps:.1f} env steps/s")
+    print(f"SkillEnvWrapper outside the env: {execution['overhead_ms']:.3f} ms per env step (the env itself under these "
+          f"skills' actions: {execution['inner_ms']:.3f} ms)")
 
     result = {
         "env": env_id,
@@ -170,6 +209,8 @@ def main() -> None:
         "prior_sac_sequential_sps": round(statistics.median(rounds["prior_sac_sequential"]), 1),
         "rounds": {key: [round(v, 1) for v in values] for key, values in rounds.items()},
         "mean_skill_length": round(mean_tau, 2),
+        "skill_execution_overhead_ms": round(execution["overhead_ms"], 3),
+        "inner_env_step_ms": round(execution["inner_ms"], 3),
         "library": args.library or f"random, paper-sized, {args.decoder}",
         "decoder": library.config.decoder,
         "critic": {"net_arch": prior_sac.policy.net_arch, "arg_layer": prior_sac.policy.arg_layer},
