@@ -141,16 +141,19 @@ class PriorSAC(OffPolicyAlgorithm):
     only that skill's argument gets the gradient of Q), and with ``per_skill_args=True`` (MAPLE-style) at an argument
     ``z_d ~ pi_z(.|s,d)`` of its own skill (K critic passes: every skill's argument learns from its own head).
 
-    The actor minimises ``-V(s)`` (plus, with ``skill_ratio_floor = f``, the hinge
-    ``sum_d max(0, log f - log(pi_d(d|s) / p_d(d|s)))``); each critic regresses ``Q_{i,d}(s, z)`` at the STORED ``(d, z)`` on
-    ``y = r + discount (1 - done) V'(s')`` (``V'`` with the target critics).
+    The actor minimises ``-V(s) + sum_d max(0, log f - log(pi_d(d|s) / p_d(d|s)))``, the second term a floor
+    ``f = skill_ratio_floor`` under every skill's probability ratio to the prior; each critic regresses
+    ``Q_{i,d}(s, z)`` at the STORED ``(d, z)`` on ``y = r + discount (1 - done) V'(s')`` (``V'`` with the target
+    critics).
 
     Defaults are the authors' (``jesbu1/extract``, kitchen): the plain reward sum of the skill and ``discount =
     gamma`` per DECISION (``smdp=False``); ``smdp=True`` gives semi-MDP discounting, ``r = sum_{t<tau} gamma^t r_t``
     and ``discount = gamma^tau``, for which ``gamma`` is per ENV step and must be near ``0.99 ** (1 / mean skill
     length)`` (e.g. 0.9996 for ~25-step skills) to keep the paper's horizon. The KLs are averaged over the K skills
     and the Z argument dims (``kl_reduction="mean"``), the scale the paper's ``alpha_d = 0.1, alpha_z = 0.01`` were
-    tuned on; ``"sum"`` gives the true KLs, and ``alpha_d / K, alpha_z / Z`` with it is the same objective.
+    tuned on; ``"sum"`` gives the true KLs, and ``alpha_d / K, alpha_z / Z`` with it is the same objective. One
+    default is not the authors': the floor (``skill_ratio_floor=1e-4``; None removes it), because without it a skill
+    softmax that saturates on a wrong skill never comes back (``docs/prior_sac.md``).
 
     ``total_timesteps``, ``learning_starts``, ``num_timesteps`` and ``time/fps`` count ENVIRONMENT steps (sum of
     ``tau``); ``train_freq``, ``gradient_steps``, ``buffer_size`` and callbacks' ``n_calls`` count decisions.
