@@ -16,13 +16,15 @@ from pathlib import Path
 
 import torch as th
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # benchmarks/, for the harness
+BENCHMARKS = Path(__file__).resolve().parents[3]
+sys.path.insert(0, str(BENCHMARKS))  # for the harness
 
+from harness.config import load_config  # noqa: E402
 from harness.evaluation import evaluate, make_env  # noqa: E402
 
 from sb3_extract.algos import PriorSAC  # noqa: E402
 
-ENV_CFG = {"max_episode_steps": 280, "gamma": 0.99}  # kitchen.yaml's env section
+ENV_CFG = load_config(BENCHMARKS / "configs" / "kitchen_kettle_held.yaml")["env"]  # the runs' env section
 
 
 def skill_choice(model: PriorSAC, obs: th.Tensor) -> dict[str, float]:
