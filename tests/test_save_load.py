@@ -67,6 +67,29 @@ def test_save_load_same_predictions(tmp_path, library_path, alpha_z):
     assert not np.array_equal(loaded.predict(obs, deterministic=True)[0], expected)
 
 
+def test_a_model_saved_before_a_setting_existed_loads_with_the_value_it_trained_with(tmp_path, library_path):
+    # a zip written before skill_ratio_floor existed (its data without the key) resumes without the floor, not
+    # with today's default; a zip that stores the setting keeps it, from a path or a file object
+    env = SkillEnvWrapper(Monitor(PointGoalEnv(max_steps=30)), library_path)
+    model = PriorSAC("SkillPolicy", env, seed=0, **FAST)
+    assert model.skill_ratio_floor == 1e-4
+    model.save(tmp_path / "model.zip")
+    with zipfile.ZipFile(tmp_path / "model.zip") as archive, zipfile.ZipFile(tmp_path / "old.zip", "w") as old:
+        for name in archive.namelist():
+            content = archive.read(name)
+            if name == "data":
+                data = json.loads(content)
+                del data["skill_ratio_floor"]
+                content = json.dumps(data).encode()
+            old.writestr(name, content)
+    assert PriorSAC.load(tmp_path / "old.zip", device="cpu").skill_ratio_floor is None
+    assert PriorSAC.load(str(tmp_path / "old"), device="cpu").skill_ratio_floor is None  # SB3 appends .zip
+    assert PriorSAC.load(tmp_path / "old.zip", device="cpu", skill_ratio_floor=1e-3).skill_ratio_floor == 1e-3
+    assert PriorSAC.load(tmp_path / "model.zip", device="cpu").skill_ratio_floor == 1e-4
+    with open(tmp_path / "old.zip", "rb") as handle:
+        assert PriorSAC.load(handle, device="cpu").skill_ratio_floor is None
+
+
 def test_in_memory_library_needs_library_on_load(tmp_path):
     env = SkillEnvWrapper(
         Monitor(PointGoalEnv(max_steps=30)), make_tiny_library(PointGoalEnv().observation_space, PointGoalEnv().action_space)

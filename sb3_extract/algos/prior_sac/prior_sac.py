@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import io
+import json
 import os
 import pathlib
 import warnings
+import zipfile
 from collections import deque
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
@@ -95,6 +97,28 @@ def warn_if_prior_saturated(logits: th.Tensor, max_range: float = 20.0) -> bool:
         stacklevel=2,
     )
     return True
+
+
+def saved_setting_names(path: str | pathlib.Path | io.BufferedIOBase) -> set[str] | None:
+    """The attribute names a model zip saved by SB3 stores in its ``data`` (read without its tensors; a file object
+    is left where it was), or None where it cannot be read (``load`` then reports the problem)."""
+    if not isinstance(path, (str, pathlib.Path)):
+        start = path.tell()
+        try:
+            with zipfile.ZipFile(path) as archive:  # type: ignore[arg-type]
+                return set(json.loads(archive.read("data")))
+        except (KeyError, ValueError, zipfile.BadZipFile):
+            return None
+        finally:
+            path.seek(start)
+    zip_path = pathlib.Path(path)
+    if not zip_path.exists():
+        zip_path = pathlib.Path(f"{path}.zip")  # as SB3's load, which appends the suffix
+    try:
+        with zipfile.ZipFile(zip_path) as archive:
+            return set(json.loads(archive.read("data")))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
 
 
 def refuse_normalized_observations(env: GymEnv | str) -> None:
@@ -212,6 +236,10 @@ class PriorSAC(OffPolicyAlgorithm):
     :param action_noise: not supported (exploration comes from the stochastic policy); must be None
     :param _init_setup_model: whether to build the networks at construction
     """
+
+    #: settings added after models were saved with PriorSAC, and the value such a model trained with: ``load`` gives
+    #: it that value instead of today's default, so that a resumed run goes on with the algorithm it started with
+    settings_before_they_existed: ClassVar[dict[str, Any]] = {"skill_ratio_floor": None}
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         "SkillPolicy": SkillPolicy,
@@ -726,6 +754,29 @@ class PriorSAC(OffPolicyAlgorithm):
                 stacklevel=2,
             )
         super().save(path, exclude=exclude, include=include)
+
+    @classmethod
+    def load(
+        cls: type[SelfPriorSAC],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfPriorSAC:
+        """SB3's ``load``; a model saved before one of :attr:`settings_before_they_existed` existed gets the value it
+        trained with (keyword arguments still override it)."""
+        saved = saved_setting_names(path)
+        if saved is not None:
+            for name, value in cls.settings_before_they_existed.items():
+                if name not in saved:
+                    kwargs.setdefault(name, value)
+        return super().load(
+            path, env=env, device=device, custom_objects=custom_objects, print_system_info=print_system_info,
+            force_reset=force_reset, **kwargs,
+        )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "library", "_update_executor"]
