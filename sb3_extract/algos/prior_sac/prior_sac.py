@@ -23,6 +23,7 @@ from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.common.utils import polyak_update, safe_mean, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv, unwrap_vec_normalize
@@ -100,25 +101,24 @@ def warn_if_prior_saturated(logits: th.Tensor, max_range: float = 20.0) -> bool:
 
 
 def saved_setting_names(path: str | pathlib.Path | io.BufferedIOBase) -> set[str] | None:
-    """The attribute names a model zip saved by SB3 stores in its ``data`` (read without its tensors; a file object
-    is left where it was), or None where it cannot be read (``load`` then reports the problem)."""
-    if not isinstance(path, (str, pathlib.Path)):
-        start = path.tell()
-        try:
-            with zipfile.ZipFile(path) as archive:  # type: ignore[arg-type]
-                return set(json.loads(archive.read("data")))
-        except (KeyError, ValueError, zipfile.BadZipFile):
-            return None
-        finally:
-            path.seek(start)
-    zip_path = pathlib.Path(path)
-    if not zip_path.exists():
-        zip_path = pathlib.Path(f"{path}.zip")  # as SB3's load, which appends the suffix
+    """The attribute names a model zip saved by SB3 stores in its ``data`` (read without its tensors), or None where it
+    cannot be read (``load`` then reports the problem). The path is resolved as SB3's ``load`` resolves it (``.zip``
+    appended where needed); a file object is left open where it was."""
     try:
-        with zipfile.ZipFile(zip_path) as archive:
-            return set(json.loads(archive.read("data")))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        file = open_path(path, "r", verbose=0, suffix="zip")
+    except OSError:
         return None
+    start = file.tell()
+    try:
+        with zipfile.ZipFile(file) as archive:
+            return set(json.loads(archive.read("data")))
+    except (KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    finally:
+        if file is path:
+            file.seek(start)
+        else:
+            file.close()
 
 
 def refuse_normalized_observations(env: GymEnv | str) -> None:
