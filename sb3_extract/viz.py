@@ -113,11 +113,14 @@ def plot_embedding_pca(
     diff: str = "first",
     seed: int = 0,
     title: str | None = None,
+    features_of: Callable[[list[np.ndarray]], np.ndarray] | None = None,
 ) -> Path:
     """Scatter the 2-D PCA of embedding differences, one point per step, coloured by skill.
 
     The features are those the clustering saw: ``e_t = emb_t - emb_0`` with ``e_0 := e_1`` (``diff='first'``), or
-    the raw embeddings (``diff='none'``). PCA is fitted on the sampled trajectories only.
+    the raw embeddings (``diff='none'``), or what ``features_of`` gives (a fitted clusterer's
+    :meth:`~sb3_extract.offline.cluster.SkillClusterer.features`, e.g. for ``diff='motion'``). PCA is fitted on the
+    sampled trajectories only.
 
     :param embeddings: per trajectory ``(T_i, D)`` raw embeddings
     :param labels: per trajectory ``(T_i,)`` skill labels
@@ -128,6 +131,7 @@ def plot_embedding_pca(
     :param diff: ``'first'`` or ``'none'``, as in :class:`~sb3_extract.offline.cluster.ClusterConfig`
     :param seed: seed of the trajectory sample
     :param title: figure title
+    :param features_of: the stacked features of a list of trajectories' embeddings (default: from ``diff``)
     """
     if len(embeddings) == 0:
         raise ValueError("No embeddings to plot: the list is empty")
@@ -143,7 +147,7 @@ def plot_embedding_pca(
     chosen = np.sort(rng.choice(len(embeddings), size=min(n_trajectories, len(embeddings)), replace=False))
     sample = [np.asarray(embeddings[i], dtype=np.float32) for i in chosen]
     sample_labels = np.concatenate([np.asarray(labels[i], dtype=np.int64) for i in chosen])
-    features, _ = compute_differences(sample, diff)
+    features = compute_differences(sample, diff)[0] if features_of is None else np.asarray(features_of(sample))
     k = _n_skills(n_skills, sample_labels)
     colors = skill_colors(k)
     coords, mean, axes = _pca_2d(features, seed)
@@ -166,7 +170,7 @@ def plot_embedding_pca(
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # outside: hides no point
     ax.set_xlabel("PC 1")
     ax.set_ylabel("PC 2")
-    what = "embedding differences $e_t = \\phi(s_t) - \\phi(s_1)$" if diff == "first" else "embeddings"
+    what = {"first": "embedding differences $e_t = \\phi(s_t) - \\phi(s_1)$", "motion": "motion shares"}.get(diff, "embeddings")
     ax.set_title(title or f"PCA of {what}\n{len(chosen)} random trajectories, {len(coords)} steps", fontsize=10)
     return _save(fig, path)
 

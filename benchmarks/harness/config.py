@@ -96,8 +96,9 @@ def _resolve_variants(path: Path, config: dict[str, Any]) -> dict[str, str]:
             raise ValueError(f"{path}: unknown keys {bad} in variant {name!r} of {base!r}; "
                              f"known: {sorted(SECTION_KEYS[base])}")
         section = json.loads(json.dumps(config[base]))
-        for key, value in spec.items():
-            section[key] = {**section.get(key, {}), **value} if isinstance(value, dict) else value
+        for key, value in spec.items():  # a mapping merges over the base's mapping, anything else replaces it
+            merge = isinstance(value, dict) and isinstance(section.get(key, {}), dict)
+            section[key] = {**section.get(key, {}), **value} if merge else value
         config[name] = section
         bases[name] = base
     return bases

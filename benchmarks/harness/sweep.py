@@ -74,7 +74,29 @@ def extraction_key(dataset_path: Path, config: dict[str, Any], method: str = "ex
     if "skills_from" in section:  # skills from the data's labels: no embedder, no clustering
         return short_hash([str(dataset_path.resolve()), _labelled_skills(section)])
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
-    return short_hash([str(dataset_path.resolve()), section.get("embedder", "state"), cluster.to_dict()])
+    # settings that cannot change the result stay out of the key, so the extractions cached before they existed keep
+    # their names: the motion features' settings unless diff is 'motion', the parts when there is one
+    settings = {k: v for k, v in cluster.to_dict().items() if cluster.diff == "motion" or not k.startswith("motion_")}
+    parts = _cluster_parts(section)
+    return short_hash([str(dataset_path.resolve()), section.get("embedder", "state"), settings,
+                       *([parts] if parts["parts"] != 1 else [])])
+
+
+def _embedder_spec(section: dict[str, Any]) -> dict[str, Any]:
+    """``embedder: state`` or ``embedder: {name: state, indices: [...]}``, as the library records it:
+    ``{"name": ..., "kwargs": {...}}`` (:func:`sb3_extract.offline.embed.make_embedder`'s arguments)."""
+    value = section.get("embedder", "state")
+    if isinstance(value, str):
+        return {"name": value, "kwargs": {}}
+    if not isinstance(value, dict) or not isinstance(value.get("name"), str):
+        raise ValueError(f"embedder must be a name (e.g. state) or a mapping with a name and the embedder's arguments "
+                         f"(e.g. {{name: state, indices: [20, 21]}}), got {value!r}")
+    return {"name": value["name"], "kwargs": {k: v for k, v in value.items() if k != "name"}}
+
+
+def _cluster_parts(section: dict[str, Any]) -> dict[str, int]:
+    """``parts`` skills per cluster of the pretraining's ``max_len`` steps each (:func:`extraction_in_parts`)."""
+    return {"parts": int(section.get("parts", 1)), "max_len": int(section.get("pretrain", {}).get("max_len", 30))}
 
 
 def _labelled_skills(section: dict[str, Any]) -> dict[str, Any]:
@@ -116,9 +138,10 @@ def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], 
     from sb3_extract.offline.datasets import load_minari
     from sb3_extract.offline.embed import embed_dataset, make_embedder
     from sb3_extract.offline.extraction_io import save_extraction
+    from sb3_extract.offline.labelled import extraction_in_parts
 
     section = config[method]
-    embedder_name = section.get("embedder", "state")
+    embedder = _embedder_spec(section)
     folder = cache / f"extraction_{extraction_key(dataset_path, config, method)}"
     if "skills_from" in section and not (folder / "extraction.json").exists():
         print(f"skills from the data's subtask labels into {folder}", flush=True)
@@ -126,11 +149,18 @@ def prepare_extraction(cache: Path, dataset_path: Path, config: dict[str, Any], 
                         {"dataset": str(dataset_path), **_labelled_skills(section)})
     elif not (folder / "extraction.json").exists():
         cluster = ClusterConfig.from_dict(section.get("cluster", {}))
-        print(f"extracting skills ({embedder_name} embeddings, K={cluster.n_skills}) into {folder}", flush=True)
+        print(f"extracting skills ({embedder['name']} embeddings, K={cluster.n_skills}, diff={cluster.diff}) into "
+              f"{folder}", flush=True)
         dataset = load_minari(dataset_path)
-        embeddings = embed_dataset(dataset, make_embedder(embedder_name), cache_dir=cache / "embeddings", progress=False)
-        save_extraction(extract_skills(embeddings, cluster), folder,
-                        {"dataset": str(dataset_path), "embedder": {"name": embedder_name}})
+        embeddings = embed_dataset(dataset, make_embedder(embedder["name"], **embedder["kwargs"]),
+                                   cache_dir=cache / "embeddings", progress=False)
+        extraction, parts = extract_skills(embeddings, cluster), _cluster_parts(section)
+        if parts["parts"] != 1:
+            extraction = extraction_in_parts(extraction, parts["max_len"], parts["parts"])
+        # the embedder's arguments are recorded only where there are some, as before they could be given
+        record = embedder if embedder["kwargs"] else {"name": embedder["name"]}
+        save_extraction(extraction, folder, {"dataset": str(dataset_path), "embedder": record,
+                                             **(parts if parts["parts"] != 1 else {})})
     return folder
 
 
@@ -162,7 +192,7 @@ def build_extract_library(cache: Path, dataset_path: Path, config: dict[str, Any
         validation = {"validator": replay_validator(str(dataset_path), str(extraction_folder), last),
                       "validate_every": select_by["every_epochs"]}
     library = pretrain_library(dataset, load_extraction(extraction_folder)[0], pretrain,
-                               out_dir=run_dir, resume=resume, embedder={"name": config[method].get("embedder", "state")},
+                               out_dir=run_dir, resume=resume, embedder=_embedder_spec(config[method]),
                                action_low=-np.ones(9), action_high=np.ones(9), **validation)
     return _finish_library(run_dir, library)
 

@@ -160,6 +160,7 @@ def report_extraction(folder: Path, out: Path, options: argparse.Namespace, note
             written["pca"] = viz.plot_embedding_pca(
                 embeddings, [result.labels[i] for i in chosen], out / "pca.png", n_trajectories=len(chosen),
                 n_skills=n_skills, centres=result.clusterer.centres, diff=result.clusterer.config.diff, seed=options.seed,
+                features_of=result.clusterer.features,
             )
     if options.filmstrips and dataset is not None:
         has_frames = all(t.images is not None or t.states is not None for t in dataset)

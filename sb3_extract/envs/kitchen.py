@@ -112,6 +112,35 @@ def subtask_done(qpos: np.ndarray, task: str) -> bool:
     return subtask_distance(qpos, task) < COMPLETION_THRESHOLD
 
 
+#: offset from an object joint's ``qpos`` index to its column of the 59-d observation, whose object positions (``qpos``
+#: 9..29) follow the robot's 9 joint positions and 9 joint velocities
+_OBJECT_OBS_OFFSET = 9
+
+
+def subtask_object_columns(tasks: Sequence[str] = ALL_SUBTASKS) -> tuple[list[int], list[list[int]]]:
+    """The observation's columns of the subtasks' objects, and those columns grouped per subtask.
+
+    For an extraction that clusters which object moves (:mod:`sb3_extract.offline.motion`)::
+
+        columns, groups = subtask_object_columns()
+        embedder = make_embedder("state", indices=columns)
+        config = ClusterConfig(n_skills=7, diff="motion", motion_groups=groups)
+
+    :param tasks: the subtasks whose objects to take, in the groups' order
+    :return: ``(columns, groups)``: observation columns, and per subtask the positions of its columns in ``columns``
+    """
+    columns: list[int] = []
+    groups: list[list[int]] = []
+    unknown = [t for t in tasks if t not in SUBTASK_INDICES]
+    if isinstance(tasks, str) or unknown or len(set(tasks)) != len(tasks):
+        raise ValueError(f"tasks must be distinct subtask names of {list(ALL_SUBTASKS)}, got {tasks!r}")
+    for task in tasks:
+        joints = (SUBTASK_INDICES[task] + _OBJECT_OBS_OFFSET).tolist()
+        groups.append(list(range(len(columns), len(columns) + len(joints))))
+        columns.extend(joints)
+    return columns, groups
+
+
 def get_sim_state(model: Any, data: Any) -> np.ndarray:
     """
     The full integration state (time, qpos, qvel, act, warm start, ...) of a MuJoCo simulation.

@@ -2,7 +2,8 @@
 
 For each trajectory ``i`` with per-step embeddings ``emb_t`` (``t = 0..T-1``):
 
-1. differences to the first frame, ``e_t = emb_t - emb_0`` (``diff='first'``). ``e_0`` is identically zero for
+1. differences to the first frame, ``e_t = emb_t - emb_0`` (``diff='first'``; ``diff='motion'`` clusters which
+   groups of columns move around each step instead, :mod:`sb3_extract.offline.motion`). ``e_0`` is identically zero for
    every trajectory, so, as the paper's footnote says, the first step is *duplicated*: ``e_0 := e_1``. Step 0
    therefore always gets the same raw cluster label as step 1 (it belongs to whatever skill the trajectory
    starts with) instead of every trajectory's step 0 sharing the one cluster that contains the origin. The
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from sb3_extract.atomic import atomic_write
+from sb3_extract.offline.motion import motion_features
 
 logger = logging.getLogger(__name__)
 
@@ -66,7 +68,16 @@ class ClusterConfig:
     n_skills: int = 8
     """K, the number of K-means clusters (skills)."""
     diff: str = "first"
-    """``'first'``: ``e_t = emb_t - emb_0`` with ``e_0 := e_1``; ``'none'``: cluster the raw embeddings."""
+    """``'first'``: ``e_t = emb_t - emb_0`` with ``e_0 := e_1``; ``'none'``: cluster the raw embeddings;
+    ``'motion'``: each column group's share of the motion around step ``t`` (:mod:`sb3_extract.offline.motion`)."""
+    motion_past: int = 10
+    """``diff='motion'``: steps before ``t`` in the window."""
+    motion_future: int = 60
+    """``diff='motion'``: steps from ``t`` on in the window (an approach takes the share of what it leads to)."""
+    motion_groups: tuple[tuple[int, ...], ...] | None = None
+    """``diff='motion'``: embedding columns summed into one feature (e.g. one object's joints); None: each column."""
+    motion_floor: float = 0.05
+    """``diff='motion'``: added to the shares' denominator, so steps around which nothing moves stay near 0."""
     smoothing_window: int = 7
     """Median filter width (odd); 1 disables smoothing."""
     padding: str = "edge"
@@ -93,8 +104,16 @@ class ClusterConfig:
     def __post_init__(self) -> None:
         if self.n_skills < 1:
             raise ValueError(f"n_skills must be >= 1, got {self.n_skills}")
-        if self.diff not in ("first", "none"):
-            raise ValueError(f"diff must be 'first' or 'none', got {self.diff!r}")
+        if self.diff not in ("first", "none", "motion"):
+            raise ValueError(f"diff must be 'first', 'none' or 'motion', got {self.diff!r}")
+        if self.motion_past < 0 or self.motion_future < 1 or self.motion_floor < 0:
+            raise ValueError(f"motion_past must be >= 0, motion_future >= 1 and motion_floor >= 0, got "
+                             f"{self.motion_past}, {self.motion_future} and {self.motion_floor}")
+        if self.motion_groups is not None:  # JSON gives lists: stored as tuples, so a config compares equal to its copy
+            groups = tuple(tuple(int(j) for j in group) for group in self.motion_groups)
+            if not groups or not all(groups):
+                raise ValueError(f"motion_groups must be non-empty lists of column indices, got {self.motion_groups}")
+            object.__setattr__(self, "motion_groups", groups)
         if self.smoothing_window < 1 or self.smoothing_window % 2 == 0:
             raise ValueError(f"smoothing_window must be a positive odd integer, got {self.smoothing_window}")
         if self.padding not in ("edge", "zero"):
@@ -312,6 +331,8 @@ class SkillClusterer:
         self.config = config or ClusterConfig()
         self.centres: np.ndarray | None = None
         self.fit_info: dict[str, Any] = {}
+        self.motion_scale: np.ndarray | None = None
+        """``diff='motion'``: the per-group scale :math:`c_g` fitted with the centres (reused to label new data)."""
 
     @property
     def is_fitted(self) -> bool:
@@ -321,21 +342,35 @@ class SkillClusterer:
     def dim(self) -> int | None:
         return None if self.centres is None else int(self.centres.shape[1])
 
-    def _features(self, embeddings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        _check_embeddings(embeddings, self.config.smoothing_window)
-        features, duplicate = compute_differences(embeddings, self.config.diff)
+    def _features(self, embeddings: list[np.ndarray], fitting: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self.config
+        _check_embeddings(embeddings, cfg.smoothing_window)
+        if cfg.diff == "motion":
+            if not fitting and self.motion_scale is None:
+                raise ValueError("This diff='motion' clusterer has no fitted motion scale: call fit() or load() first.")
+            features, scale = motion_features(embeddings, cfg.motion_groups, cfg.motion_past, cfg.motion_future,
+                                              cfg.motion_floor, scale=None if fitting else self.motion_scale)
+            if fitting:
+                self.motion_scale = scale
+            duplicate = np.zeros(len(features), dtype=bool)
+        else:
+            features, duplicate = compute_differences(embeddings, cfg.diff)
         # cheap test first (a sum is non-finite if any entry is, or on overflow); the exact scan decides
         if not np.isfinite(features.sum()) and not np.all(np.isfinite(features)):
             row = int(np.flatnonzero(~np.isfinite(features).all(axis=1))[0])
             raise ValueError(f"Embeddings contain NaN/inf (first at stacked row {row}); check the dataset and embedder.")
         return features, duplicate
 
+    def features(self, embeddings: list[np.ndarray]) -> np.ndarray:
+        """The stacked ``(N, D')`` features the centres live in, for the fitted clusterer (plots, diagnostics)."""
+        return self._features(embeddings)[0]
+
     def fit(self, embeddings: list[np.ndarray]) -> SkillClusterer:
         """Fit the K cluster centres on all steps of all trajectories.
 
         :param embeddings: per trajectory ``(T_i, D)`` embeddings (not differences: they are taken here)
         """
-        features, duplicate = self._features(embeddings)
+        features, duplicate = self._features(embeddings, fitting=True)
         self._fit_features(features, duplicate)
         return self
 
@@ -407,15 +442,19 @@ class SkillClusterer:
 
     # --- persistence (no pickle) ---
     def to_arrays(self) -> dict[str, np.ndarray]:
-        """Plain arrays: ``centres`` ``(K, D)`` float32, ``config`` and ``fit_info`` as JSON strings."""
+        """Plain arrays: ``centres`` ``(K, D)`` float32, ``config`` and ``fit_info`` as JSON strings, and for
+        ``diff='motion'`` the fitted ``motion_scale``."""
         if self.centres is None:
             raise ValueError("SkillClusterer is not fitted: nothing to save.")
-        return {
+        arrays = {
             "centres": self.centres,
             "config": np.array(json.dumps(self.config.to_dict())),
             "fit_info": np.array(json.dumps(self.fit_info)),
             "format": np.array(_FORMAT),
         }
+        if self.motion_scale is not None:
+            arrays["motion_scale"] = np.asarray(self.motion_scale, dtype=np.float64)
+        return arrays
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray] | Any) -> SkillClusterer:
@@ -429,6 +468,10 @@ class SkillClusterer:
         clusterer = cls(config)
         clusterer.centres = centres
         clusterer.fit_info = json.loads(str(arrays["fit_info"])) if "fit_info" in arrays else {}
+        if config.diff == "motion":
+            if "motion_scale" not in arrays:
+                raise ValueError("A diff='motion' clusterer's arrays lack 'motion_scale' (saved by an incomplete writer).")
+            clusterer.motion_scale = np.asarray(arrays["motion_scale"], dtype=np.float64)
         return clusterer
 
     def save(self, path: str | Path) -> Path:
@@ -523,7 +566,7 @@ def extract_skills(embeddings: list[np.ndarray], config: ClusterConfig | None = 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     clusterer = SkillClusterer(config)
-    features, duplicate = clusterer._features(embeddings)
+    features, duplicate = clusterer._features(embeddings, fitting=True)
     timings["differences_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -33,7 +33,7 @@ import numpy as np
 
 from sb3_extract.offline.cluster import ClusterConfig, ExtractionResult, Segment, _length_histograms, segment
 
-__all__ = ["extraction_from_labels", "finish_labels", "labels_until_reward", "split_into_parts"]
+__all__ = ["extraction_from_labels", "extraction_in_parts", "finish_labels", "labels_until_reward", "split_into_parts"]
 
 
 def _episode_arrays(labels: np.ndarray, rewarded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -130,11 +130,31 @@ def extraction_from_labels(
                              "give every step a label (e.g. the subtask it works towards)")
         checked.append(lab.astype(np.int64))
     runs = segment(checked, ClusterConfig(n_skills=n_labels, min_segment_length=min_segment_length))
-    segments = split_into_parts(runs, max_len, parts)
-    step_labels = [lab * parts for lab in checked]  # steps of dropped runs keep part 0 of their label
+    whole = ExtractionResult(labels=checked, segments=runs, clusterer=None,
+                             stats={"source": "labels", "n_labels": n_labels, "n_skills": n_labels})
+    return extraction_in_parts(whole, max_len, parts)
+
+
+def extraction_in_parts(extraction: ExtractionResult, max_len: int, parts: int) -> ExtractionResult:
+    """An extraction's segments cut into parts (:func:`split_into_parts`), e.g. K-means skills
+    (:func:`~sb3_extract.offline.cluster.extract_skills`) whose segments run for several skill windows.
+
+    :param extraction: an extraction of ``K`` skills
+    :param max_len: the skills' window length
+    :param parts: parts per skill
+    :return: an extraction of ``K * parts`` skills whose per-step labels name each step's skill (steps of no segment
+        keep part 0 of their label) and whose stats keep the input's under ``"before_parts"``. It has no clusterer:
+        a clusterer labels new demonstrations with the ``K`` skills, not with their parts.
+    """
+    segments = split_into_parts(extraction.segments, max_len, parts)
+    step_labels = [np.asarray(lab, dtype=np.int64) * parts for lab in extraction.labels]
     for seg in segments:
         step_labels[seg.trajectory][seg.start : seg.end] = seg.skill
-    n_skills = n_labels * parts
-    stats = {"source": "labels", "n_labels": n_labels, "parts": parts, "max_len": max_len, "n_skills": n_skills,
-             "n_segments": len(segments), **_length_histograms(segments, n_skills)}
+    n_skills = extraction.n_skills * parts
+    stats = {"source": extraction.stats.get("source", "clustering"), "parts": parts, "max_len": max_len,
+             "n_skills": n_skills, "n_segments": len(segments), **_length_histograms(segments, n_skills)}
+    if "n_labels" in extraction.stats:
+        stats["n_labels"] = extraction.stats["n_labels"]
+    if extraction.clusterer is not None:  # the clustering's own statistics (silhouette, timings, lengths)
+        stats["before_parts"] = extraction.stats
     return ExtractionResult(labels=step_labels, segments=segments, clusterer=None, stats=stats)
