@@ -170,7 +170,8 @@ def plot_embedding_pca(
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)  # outside: hides no point
     ax.set_xlabel("PC 1")
     ax.set_ylabel("PC 2")
-    what = {"first": "embedding differences $e_t = \\phi(s_t) - \\phi(s_1)$", "motion": "motion shares"}.get(diff, "embeddings")
+    what = {"first": "embedding differences $e_t = \\phi(s_t) - \\phi(s_1)$", "motion": "motion shares"}.get(
+        diff, "embeddings")
     ax.set_title(title or f"PCA of {what}\n{len(chosen)} random trajectories, {len(coords)} steps", fontsize=10)
     return _save(fig, path)
 

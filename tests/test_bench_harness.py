@@ -602,6 +602,52 @@ def test_skills_from_subtask_labels_are_cut_into_parts_and_keyed_apart(tmp_path)
         extraction_key(path, config, "bad")
 
 
+def test_clustered_skills_take_an_embedder_with_arguments_and_parts_and_keep_the_old_keys(tmp_path):
+    from harness.config import short_hash
+
+    from sb3_extract.envs.kitchen import subtask_object_columns
+    from sb3_extract.envs.kitchen_data import generate_kitchen_dataset
+    from sb3_extract.offline.cluster import ClusterConfig
+    from sb3_extract.offline.extraction_io import load_extraction
+
+    path = generate_kitchen_dataset(tmp_path / "kitchen", episodes=2, seed=3, workers=1, max_steps=90)
+    columns, groups = subtask_object_columns()
+    (tmp_path / "base.yaml").write_text(TINY_CONFIG)
+    variants = tmp_path / "motion.yaml"
+    variants.write_text("base_config: base.yaml\nvariants:\n"
+                        f"  motion: {{base: extract, parts: 2, embedder: {{name: state, indices: {columns}}}, "
+                        f"cluster: {{diff: motion, motion_groups: {groups}}}}}\n"
+                        "  first_past: {base: extract, cluster: {motion_past: 3}}\n"
+                        "  bad: {base: extract, embedder: {indices: [1]}}\n")
+    config = load_config(variants)
+    assert config["motion"]["embedder"] == {"name": "state", "indices": columns}  # replaces the base's name
+    assert config["motion"]["cluster"]["n_skills"] == 2  # a mapping merges over the base's
+    # the key of a section without motion features is what it was before they existed
+    old = short_hash([str(path.resolve()), "state", {k: v for k, v in ClusterConfig(n_skills=2).to_dict().items()
+                                                     if not k.startswith("motion_")}])
+    assert extraction_key(path, config, "extract") == extraction_key(path, config, "first_past") == old
+    folder = prepare_extraction(tmp_path / "cache", path, config, "motion")
+    assert folder.name == f"extraction_{extraction_key(path, config, 'motion')}" != f"extraction_{old}"
+    result, meta = load_extraction(folder)
+    assert meta["embedder"] == {"name": "state", "kwargs": {"indices": columns}} and meta["parts"] == 2
+    assert result.n_skills == 4 and result.clusterer is None  # 2 clusters x 2 parts
+    assert result.stats["before_parts"]["fit"]["n_frames"] == sum(len(lab) for lab in result.labels)
+    max_len = config["motion"]["pretrain"]["max_len"]
+    assert all(s.skill % 2 == 1 or len(s) <= max_len for s in result.segments)
+    with pytest.raises(ValueError, match="embedder must be a name"):
+        extraction_key(path, config, "bad")
+
+
+def test_the_motion_row_groups_the_kitchens_objects():
+    from sb3_extract.envs.kitchen import subtask_object_columns
+
+    config = load_config(REPO / "benchmarks" / "configs" / "kitchen_kettle_held.yaml")
+    section = config["extract_cl_motion_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg_floor4"]
+    columns, groups = subtask_object_columns()
+    assert section["embedder"] == {"name": "state", "indices": columns}
+    assert section["cluster"]["motion_groups"] == groups and section["cluster"]["n_skills"] == len(groups)
+
+
 def test_each_table_keeps_its_own_checkpoints(tmp_path):
     # a variant config with the main table's method names (kitchen_turned_retreats.yaml: another dataset, "extract")
     # must not find the main table's checkpoints; the main table's runs stay where the docs say

@@ -63,6 +63,19 @@ def test_pca(extraction, tmp_path):
         viz.plot_embedding_pca(embeddings, result.labels, tmp_path / "pca.jpg")
 
 
+def test_pca_of_motion_features_through_the_clusterer(extraction, tmp_path):
+    dataset, _, _ = extraction
+    positions = [t.observations for t in dataset]  # x moves, then y: each column its own group
+    motion = extract_skills(positions, ClusterConfig(n_skills=2, diff="motion", smoothing_window=3, n_init=1,
+                                                     motion_past=2, motion_future=6))
+    # the centres live in the 2 motion shares, not in the embeddings: drawn only through the clusterer's features
+    assert_png(viz.plot_embedding_pca(positions, motion.labels, tmp_path / "motion.png", diff="motion",
+                                      centres=motion.clusterer.centres, features_of=motion.clusterer.features))
+    with pytest.raises(ValueError, match="centres must be"):
+        viz.plot_embedding_pca(positions, motion.labels, tmp_path / "raw.png", diff="none",
+                               centres=np.zeros((2, 3)))
+
+
 def test_skill_lengths(extraction, tmp_path):
     _, _, result = extraction
     assert_png(viz.plot_skill_lengths(result.segments, tmp_path / "lengths.png", n_skills=3))  # skill 2 has no segment
@@ -160,6 +173,20 @@ def test_report_command(tmp_path, capsys):
     # nothing recognisable: one clear error line, exit status 2
     assert main(["report", str(tmp_path / "report")]) == 2
     assert "Nothing to plot" in capsys.readouterr().err
+
+
+def test_extract_and_report_motion_skills_from_the_command_line(tmp_path, capsys):
+    from sb3_extract.cli import main
+
+    toy_dataset().to_npz(tmp_path / "toy.npz")
+    extraction = tmp_path / "extraction"
+    assert main(["extract", "--dataset", str(tmp_path / "toy.npz"), "--embedder", "state", "--out", str(extraction),
+                 "--n-skills", "2", "--smoothing-window", "3", "--diff", "motion", "--motion-groups", "[[0], [1]]",
+                 "--motion-past", "2", "--motion-future", "6", "--cache-dir", "none", "--no-progress-bar"]) == 0
+    meta = json.loads((extraction / "clustering.json").read_text())
+    assert meta["config"]["diff"] == "motion" and meta["config"]["motion_groups"] == [[0], [1]]
+    assert main(["report", str(extraction), "--out", str(tmp_path / "report")]) == 0
+    assert_png(tmp_path / "report" / "pca.png")
 
 
 def test_report_on_demo_layout(extraction, tmp_path, monkeypatch):

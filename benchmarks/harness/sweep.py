@@ -74,6 +74,7 @@ def extraction_key(dataset_path: Path, config: dict[str, Any], method: str = "ex
     if "skills_from" in section:  # skills from the data's labels: no embedder, no clustering
         return short_hash([str(dataset_path.resolve()), _labelled_skills(section)])
     cluster = ClusterConfig.from_dict(section.get("cluster", {}))
+    _embedder_spec(section)  # refuses a malformed one; the key takes it as written (a name alone: as before)
     # settings that cannot change the result stay out of the key, so the extractions cached before they existed keep
     # their names: the motion features' settings unless diff is 'motion', the parts when there is one
     settings = {k: v for k, v in cluster.to_dict().items() if cluster.diff == "motion" or not k.startswith("motion_")}

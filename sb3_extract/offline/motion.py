@@ -15,12 +15,13 @@ per-step embeddings :math:`x_t` (``t = 0..T-1``) and column groups :math:`g`:
     f_{t,g} = \\frac{W_{t,g} / c_g}{\\epsilon + \\sum_{g'} W_{t,g'} / c_{g'}}
 
 with ``p = motion_past`` steps before and ``h = motion_future`` steps from ``t`` on, :math:`c_g` the 99th percentile
-of :math:`W_{\\cdot,g}` over the frames the clustering is fitted on (so a kettle's seven joints and a switch's
-one weigh alike; a lower quantile lets the sensor noise of an object moved in only 3 % of the frames, the kitchen's
-hinge cabinet, outweigh the others' motion), and :math:`\\epsilon` = ``motion_floor``. :math:`f_t` is each group's share of the motion around
-``t``: an approach to an object already takes that object's share from the motion that follows it (the future
-window is the longer one), steps just after an object's motion keep its share for ``p`` steps, and steps around
-which nothing moves are near 0. The window looks ahead: this is an offline extraction of recorded trajectories.
+of :math:`W_{\\cdot,g}` over the frames the clustering is fitted on (so a kettle's seven joints and a switch's one
+weigh alike; a lower quantile lets the sensor noise of an object moved in only 3 % of the frames, the kitchen's
+hinge cabinet, outweigh the others' motion), and :math:`\\epsilon` = ``motion_floor``. :math:`f_t` is each group's
+share of the motion around ``t``: an approach to an object already takes that object's share from the motion that
+follows it (the future window is the longer one), steps just after an object's motion keep its share for ``p``
+steps, and steps around which nothing moves are near 0. The window looks ahead: this is an offline extraction of
+recorded trajectories.
 """
 
 from __future__ import annotations
