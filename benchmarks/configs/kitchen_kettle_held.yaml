@@ -63,6 +63,6 @@ variants:
   # as ..._single_arg_floor4 with skills EXTRACT finds without labels: K-means (K = 7) over which object moves around
   # each step (ClusterConfig diff: motion, sb3_extract.offline.motion) of the state embedder's object columns
   # (sb3_extract.envs.kitchen.subtask_object_columns()), each cluster cut into 3 parts as the labelled row's subtasks.
-  # The default extraction's K = 8 clusters of state differences stayed at 1.0 (NMI with the subtask labels 0.46);
+  # The default extraction's K = 8 clusters of state differences stayed at 1.0 (NMI with the subtask labels 0.45);
   # these follow the subtasks (NMI 0.80, each object its own cluster; experiments/motion_skills_2026-12-24)
   extract_cl_motion_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg_floor4: {base: extract_cl, parts: 3, embedder: {name: state, indices: [20, 21, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38]}, cluster: {n_skills: 7, diff: motion, motion_groups: [[0, 1], [2, 3], [4, 5], [6], [7, 8], [9], [10, 11, 12, 13, 14, 15, 16]]}, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false, skill_ratio_floor: 1.0e-4}}
