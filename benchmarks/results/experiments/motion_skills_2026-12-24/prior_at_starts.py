@@ -4,7 +4,8 @@ starts the burner? Section 3's story, checked on the data itself (no env steps).
 
 In every dataset episode where the expert turns the bottom burner right after the kettle, with the microwave done
 before: ``t_label``, the step where its subtask label turns to the burner (where ``stage_probe.py --stage 2`` starts),
-and ``t_segment``, the start of the first segment of a burner skill after the kettle's reward. Reported: the offsets
+and ``t_segment``, the start of the first segment of a burner skill that starts after 60 steps before the kettle's
+reward (the clusters' boundaries can come before it). Reported: the offsets
 ``t_segment - t_label``, and the prior's probability of the burner's skills and its top skill at both::
 
     python prior_at_starts.py --dataset DATASET --extraction EXTRACTION --library LIBRARY [--json out.json]
@@ -42,7 +43,7 @@ def main() -> None:
     starts = {}
     for seg in result.segments:
         starts.setdefault(seg.trajectory, []).append((seg.start, seg.skill))
-    rows = []
+    rows, observations = [], {}
     for index, episode in enumerate(load_kitchen_dataset(args.dataset).iterate_episodes()):
         labels = np.asarray(episode.infos["subtask"])[: len(episode.actions)]
         for reward_step in np.flatnonzero(np.asarray(episode.rewards) > 0):
@@ -56,11 +57,10 @@ def main() -> None:
             if not later:
                 continue
             rows.append((index, t_label, int(later[0])))
-    dataset = load_kitchen_dataset(args.dataset)
-    episodes = {i: ep for i, ep in enumerate(dataset.iterate_episodes()) if i in {r[0] for r in rows}}
+            observations[index] = np.asarray(episode.observations)
     out = {"episodes": len(rows), "burner_skills": burner_skills}
     for name, column in (("at the label's start (the probe's states)", 1), ("at the segment's start", 2)):
-        batch = th.as_tensor(np.stack([episodes[r[0]].observations[r[column]] for r in rows]), dtype=th.float32)
+        batch = th.as_tensor(np.stack([observations[r[0]][r[column]] for r in rows]), dtype=th.float32)
         with th.no_grad():
             probs = th.softmax(library.model.skill_prior(batch), dim=-1).numpy()
         out[name] = {"p_burner_mean": round(float(probs[:, burner_skills].sum(1).mean()), 3),
