@@ -70,14 +70,6 @@ class ClusterConfig:
     diff: str = "first"
     """``'first'``: ``e_t = emb_t - emb_0`` with ``e_0 := e_1``; ``'none'``: cluster the raw embeddings;
     ``'motion'``: each column group's share of the motion around step ``t`` (:mod:`sb3_extract.offline.motion`)."""
-    motion_past: int = 10
-    """``diff='motion'``: steps before ``t`` in the window."""
-    motion_future: int = 60
-    """``diff='motion'``: steps from ``t`` on in the window (an approach takes the share of what it leads to)."""
-    motion_groups: tuple[tuple[int, ...], ...] | None = None
-    """``diff='motion'``: embedding columns summed into one feature (e.g. one object's joints); None: each column."""
-    motion_floor: float = 0.05
-    """``diff='motion'``: added to the shares' denominator, so steps around which nothing moves stay near 0."""
     smoothing_window: int = 7
     """Median filter width (odd); 1 disables smoothing."""
     padding: str = "edge"
@@ -100,6 +92,14 @@ class ClusterConfig:
     """Maximum K-means iterations (epochs for ``MiniBatchKMeans``)."""
     silhouette_sample_size: int = 5000
     """Frames sampled for the silhouette score (exact O(n^2) cost is prohibitive on 10^5 frames); 0 skips it."""
+    motion_past: int = 10
+    """``diff='motion'``: steps before ``t`` in the window."""
+    motion_future: int = 60
+    """``diff='motion'``: steps from ``t`` on in the window (an approach takes the share of what it leads to)."""
+    motion_groups: tuple[tuple[int, ...], ...] | None = None
+    """``diff='motion'``: embedding columns summed into one feature (e.g. one object's joints); None: each column."""
+    motion_floor: float = 0.05
+    """``diff='motion'``: added to the shares' denominator, so steps around which nothing moves stay near 0."""
 
     def __post_init__(self) -> None:
         if self.n_skills < 1:
