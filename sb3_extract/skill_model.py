@@ -122,20 +122,8 @@ class SkillArchitecture:
     which a prior trained on recorded states reads the skill's argument (they repeat the previous action) and which
     differ along the policy's own trajectories (``docs/benchmarks.md``, item 10)."""
 
-    prior_state_jitter: int = 0
-    """The state the two priors learn a segment's skill and argument from: one drawn uniformly from the ``2 j + 1``
-    steps ``[start - j, start + j]`` around the segment's first step (``j`` = this value, clamped to the trajectory),
-    redrawn every epoch. 0: the first state itself (the paper's). A prior fitted on first states only is sharp there
-    and vague a few steps away, where an RL policy decides after a skill of its own that ended a little early or late:
-    on the kettle-held data the motion-share prior gave the bottom burner's skills 0.66 at the burner segments' first
-    states and 0.31 five steps on, at the expert's own start of the burner
-    (``benchmarks/results/experiments/motion_skills_2026-12-24``, section 3)."""
-
     def __post_init__(self) -> None:
         name = type(self).__name__
-        if int(self.prior_state_jitter) < 0:
-            raise ValueError(f"{name}.prior_state_jitter must be >= 0 (steps around a segment's start), "
-                             f"got {self.prior_state_jitter}")
         for key in ("decoder_obs_exclude", "prior_obs_exclude"):
             indices = tuple(int(i) for i in getattr(self, key))  # YAML and JSON give lists
             if any(i < 0 for i in indices) or len(set(indices)) != len(indices):
@@ -597,8 +585,7 @@ class SkillModel(nn.Module):
         """Named losses of one batch, and their weighted sum under ``"total"``.
 
         :param batch: ``actions`` (B, T, A), ``mask`` (B, T) bool, ``progress`` (B, T) targets ``t / T_segment``,
-            ``skill`` (B,) long, ``obs`` the priors' observation of each segment (B, ...) or dict of those (its
-            first, or one near it with ``prior_state_jitter``),
+            ``skill`` (B,) long, ``obs`` the first observation of each segment (B, ...) or dict of those,
             optionally ``cond`` (B, cond_dim); closed-loop decoders also need ``step_obs``, the observation of
             every step (B, T, ...) or a dict of those; ``start_from_previous_action`` reads ``prev_action`` (B, A),
             the recorded action before each window (zero at a trajectory's start)

@@ -125,48 +125,6 @@ def test_decoder_obs_noise_trains_the_library_and_stays_out_of_its_validation(tm
     assert evaluate(library.model, loader, th.device("cpu"), 1, 0) == evaluate(clean, loader, th.device("cpu"), 1, 0)
 
 
-def test_prior_state_jitter_draws_the_priors_state_around_each_start():
-    dataset = make_dataset(n_traj=2, length=12)
-    segments = [Segment(0, 2, 12, 1), Segment(1, 5, 8, 0), Segment(1, 0, 3, 1), Segment(0, 10, 12, 0)]
-    spec = obs_spec_for(dataset, "vector")
-    plain = SkillWindows(dataset, segments, n_skills=2, max_len=4, obs_spec=spec, seed=3)
-    jittered = SkillWindows(dataset, segments, n_skills=2, max_len=4, obs_spec=spec, seed=3, prior_state_jitter=3)
-    shifts = set()
-    for epoch in range(12):
-        plain.set_epoch(epoch)
-        jittered.set_epoch(epoch)
-        # the windows themselves are those of a run without jitter: only the priors' state moves
-        np.testing.assert_array_equal(plain.offsets, jittered.offsets)
-        a, b = plain[[0, 1, 2, 3]], jittered[[0, 1, 2, 3]]
-        for key in ("actions", "mask", "progress", "skill", "prev_action"):
-            th.testing.assert_close(a[key], b[key])
-        # clamped to the trajectory: the segment at step 0 never reads before it, the one at 10-12 never after it
-        for row, (traj, start, _, _) in enumerate(segments_to_array(segments)):
-            first = start + int(jittered.offsets[row])
-            local = int(np.clip(first + jittered.prior_shifts[row], 0, 11))
-            np.testing.assert_allclose(b["obs"][row], dataset[traj].observations[local])
-            assert abs(int(jittered.prior_shifts[row])) <= 3
-            shifts.add(int(jittered.prior_shifts[row]))
-    assert shifts == set(range(-3, 4))  # both sides of the start, redrawn every epoch
-    with pytest.raises(ValueError, match="prior_state_jitter"):
-        SkillWindows(dataset, segments, n_skills=2, max_len=4, obs_spec=spec, prior_state_jitter=-1)
-    with pytest.raises(ValueError, match="prior_state_jitter"):
-        tiny_config(prior_state_jitter=-2)
-
-
-def test_prior_state_jitter_trains_the_library_and_keeps_the_old_keys(tmp_path):
-    assert "prior_state_jitter" not in tiny_config().to_dict()  # the cache keys made before it existed stay
-    assert tiny_config(prior_state_jitter=4).to_dict()["prior_state_jitter"] == 4
-    dataset = make_dataset()
-    extraction = extract(dataset)
-    config = tiny_config(epochs=2, prior_state_jitter=4)
-    pretrain_library(dataset, extraction, config, tmp_path / "run")
-    loaded = SkillLibrary.load(tmp_path / "run" / "library")
-    assert loaded.config.prior_state_jitter == 4  # the library says how its priors were trained
-    train, _ = build_windows(dataset, segments_to_array(extraction.segments), loaded.config, config, None)
-    assert train.prior_state_jitter == 4 and np.abs(train.prior_shifts).max() > 0
-
-
 def test_frame_stack_repeats_first_frame_and_keeps_labels():
     dataset = make_dataset(n_traj=1, length=10, images=True, image_size=16)
     spec = obs_spec_for(dataset, "image", frame_stack=4)

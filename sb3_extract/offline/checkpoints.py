@@ -41,7 +41,7 @@ CHECKPOINT_DIR = "checkpoints"
 _CHECKPOINT_RE = re.compile(r"^epoch_(\d+)\.pt$")
 # settings added after runs were checkpointed, with their defaults: left out of the fingerprint at those values, so
 # that a run checkpointed before they existed still resumes
-_ADDED_AFTER_FINGERPRINTS: dict[str, Any] = {"decoder_obs_noise": 0.0, "prior_state_jitter": 0}
+_ADDED_AFTER_FINGERPRINTS: dict[str, Any] = {"decoder_obs_noise": 0.0}
 # fields that may change between an interrupted run and its resumption
 _RESUMABLE_FIELDS = {
     "epochs",

@@ -51,8 +51,7 @@ from sb3_extract.skill_model import SkillArchitecture, SkillModel, SkillModelCon
 #: architecture fields added after the 0.1 flat form, with their defaults (left out of :meth:`PretrainConfig.to_dict`
 #: at those values)
 ADDED_AFTER_0_1: dict[str, Any] = {"decoder_obs_exclude": (), "decoder_obs_noise": 0.0, "prior_kl_weight": 0.0,
-                                   "prior_obs_exclude": (), "prior_state_jitter": 0,
-                                   "start_from_previous_action": False}
+                                   "prior_obs_exclude": (), "start_from_previous_action": False}
 
 logger = logging.getLogger(__name__)
 
@@ -200,7 +199,6 @@ def build_windows(
         "language": language,
         "cond_dim": model_config.cond_dim,
         "step_obs": model_config.decoder == "closed_loop",
-        "prior_state_jitter": model_config.prior_state_jitter,
     }
     train = SkillWindows(dataset, train_seg, seed=config.seed, **kwargs)
     val = SkillWindows(dataset, val_seg, seed=config.seed + 1, **kwargs) if len(val_seg) else None

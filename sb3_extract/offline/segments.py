@@ -9,9 +9,7 @@ redrawn every epoch (:meth:`SkillWindows.set_epoch`). For window step ``t = 0..l
     l_t = \\frac{o + t + 1}{L}
 
 so a window cut from the middle of a long segment still learns where in the skill it is. The priors see the
-window's first observation ``s_{start + o}``, or with ``prior_state_jitter = j`` that of a step ``start + o + delta``,
-``delta`` uniform in ``{-j, ..., j}`` (clamped to the trajectory) and redrawn every epoch: a prior that has seen the
-states around a skill's start, not only the one state, where an RL policy's own skills end a little early or late.
+window's first observation ``s_{start + o}``.
 
 Batches are built with array indexing over flat (concatenated) actions, never with a Python loop over time
 steps: :class:`SkillWindows` takes a *list* of window indices in ``__getitem__`` (use it with a
@@ -205,9 +203,6 @@ class SkillWindows(Dataset):
     :param cond_dim: if > 0, ``batch["cond"]`` is the trajectory's language embedding (must have this size)
     :param step_obs: also give ``batch["step_obs"]``, the observation of every window step (B, T, ...), for
         closed-loop decoders (padding steps repeat the window's last observation)
-    :param prior_state_jitter: ``batch["obs"]`` (what the priors read) is the observation of a step drawn uniformly
-        from ``[start - j, start + j]`` around the window's first step, clamped to the trajectory, redrawn by
-        :meth:`set_epoch` (0: the first step's, as the windows start)
     """
 
     def __init__(
@@ -221,12 +216,9 @@ class SkillWindows(Dataset):
         language: np.ndarray | None = None,
         cond_dim: int = 0,
         step_obs: bool = False,
-        prior_state_jitter: int = 0,
     ) -> None:
         if max_len < 1:
             raise ValueError(f"max_len must be >= 1, got {max_len}")
-        if prior_state_jitter < 0:
-            raise ValueError(f"prior_state_jitter must be >= 0, got {prior_state_jitter}")
         lengths = np.array([len(t) for t in dataset], dtype=np.int64)
         self.segments = segments_to_array(segments)
         check_segments(self.segments, lengths, n_skills)
@@ -239,15 +231,12 @@ class SkillWindows(Dataset):
         self.language = None if language is None else np.asarray(language, dtype=np.float32)
         self.cond_dim = int(cond_dim)
         self.step_obs = bool(step_obs)
-        self.prior_state_jitter = int(prior_state_jitter)
-        self.traj_lengths = lengths
         if self.cond_dim and (self.language is None or self.language.shape != (len(dataset), self.cond_dim)):
             raise ValueError(f"cond_dim={cond_dim} needs language embeddings of shape ({len(dataset)}, {cond_dim})")
         self.gather_obs = _ObsGather(obs_spec, dataset, flat_obs, self.language)
         self.seg_len = self.segments[:, 2] - self.segments[:, 1]
         self.win_len = np.minimum(self.seg_len, self.max_len)
         self.offsets = np.zeros(len(self.segments), dtype=np.int64)
-        self.prior_shifts = np.zeros(len(self.segments), dtype=np.int64)
         self.set_epoch(0)
 
     def set_epoch(self, epoch: int) -> None:
@@ -255,20 +244,9 @@ class SkillWindows(Dataset):
         rng = np.random.default_rng([self.seed, int(epoch)])
         slack = self.seg_len - self.win_len  # >= 0; offsets are uniform in [0, slack]
         self.offsets = np.floor(rng.random(len(self.segments)) * (slack + 1)).astype(np.int64)
-        if self.prior_state_jitter:  # drawn after the offsets, which so stay those of a run without jitter
-            j = self.prior_state_jitter
-            self.prior_shifts = rng.integers(-j, j + 1, size=len(self.segments))
 
     def __len__(self) -> int:
         return len(self.segments)
-
-    def _prior_obs(
-        self, idx: np.ndarray, traj: np.ndarray, local_start: np.ndarray, flat_start: np.ndarray
-    ) -> th.Tensor | dict[str, th.Tensor]:
-        if not self.prior_state_jitter:
-            return self.gather_obs(traj, local_start, flat_start)
-        local = np.clip(local_start + self.prior_shifts[idx], 0, self.traj_lengths[traj] - 1)
-        return self.gather_obs(traj, local, flat_start + (local - local_start))
 
     def __getitem__(self, indices: int | Sequence[int] | np.ndarray) -> dict[str, Any]:
         idx = np.atleast_1d(np.asarray(indices, dtype=np.int64))
@@ -286,7 +264,7 @@ class SkillWindows(Dataset):
             "mask": th.from_numpy(mask),
             "progress": th.from_numpy(progress.astype(np.float32)),
             "skill": th.from_numpy(skill.copy()),
-            "obs": self._prior_obs(idx, traj, local_start, flat_start),
+            "obs": self.gather_obs(traj, local_start, flat_start),
             # the recorded action just before the window (zero at a trajectory's start): step 0's fed-back action
             # for decoders with start_from_previous_action
             "prev_action": th.from_numpy(self.actions[np.maximum(flat_start - 1, 0)] * (local_start > 0)[:, None]),
