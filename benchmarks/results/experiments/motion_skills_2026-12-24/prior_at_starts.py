@@ -5,8 +5,12 @@ starts the burner? Section 3's story, checked on the data itself (no env steps).
 In every dataset episode where the expert turns the bottom burner right after the kettle, with the microwave done
 before: ``t_label``, the step where its subtask label turns to the burner (where ``stage_probe.py --stage 2`` starts),
 and ``t_segment``, the start of the first segment of a burner skill that starts after 60 steps before the kettle's
-reward (the clusters' boundaries can come before it). Reported: the offsets
-``t_segment - t_label``, and the prior's probability of the burner's skills and its top skill at both::
+reward (the clusters' boundaries can come before it). Reported: what the data does next from that context (every
+episode where the kettle follows the microwave, whatever comes next), the offsets
+``t_segment - t_label``, and the prior's probability of the burner's skills and its top skill at both, over all
+these episodes and apart for those the library trained on and those it held out (the pretraining's split by
+trajectory, read from the library run's ``train_config.json``): a prior sharp at its own training states only has
+fitted those states, not learned what they share::
 
     python prior_at_starts.py --dataset DATASET --extraction EXTRACTION --library LIBRARY [--json out.json]
 """
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import torch as th
@@ -24,8 +29,18 @@ from sb3_extract.envs.kitchen import ALL_SUBTASKS
 from sb3_extract.envs.kitchen_data import load_kitchen_dataset
 from sb3_extract.library import SkillLibrary
 from sb3_extract.offline.extraction_io import load_extraction
+from sb3_extract.offline.segments import segments_to_array
+from sb3_extract.offline.training import split_segments
 
 KETTLE, BURNER, MICROWAVE = (ALL_SUBTASKS.index(t) for t in ("kettle", "bottom burner", "microwave"))
+
+
+def _held_out_trajectories(library: str, segments: list, n_trajectories: int) -> set[int]:
+    """The trajectories the library's pretraining held out, split as it split them (its run's train_config.json)."""
+    run = Path(library).resolve().parent
+    config = json.loads((run / "train_config.json").read_text())["config"]
+    _, val = split_segments(segments_to_array(segments), n_trajectories, config["val_fraction"], config["seed"])
+    return {int(t) for t in val[:, 0]}
 
 
 def main() -> None:
@@ -44,12 +59,16 @@ def main() -> None:
     for seg in result.segments:
         starts.setdefault(seg.trajectory, []).append((seg.start, seg.skill))
     rows, observations = [], {}
+    n_episodes, next_subtask = 0, Counter()
     for index, episode in enumerate(load_kitchen_dataset(args.dataset).iterate_episodes()):
+        n_episodes += 1
         labels = np.asarray(episode.infos["subtask"])[: len(episode.actions)]
         for reward_step in np.flatnonzero(np.asarray(episode.rewards) > 0):
             if labels[reward_step] != KETTLE or MICROWAVE not in labels[:reward_step]:
                 continue
             after = np.flatnonzero(labels[reward_step:] != KETTLE)
+            following = labels[reward_step + after[0]] if len(after) else -1
+            next_subtask[ALL_SUBTASKS[following] if following >= 0 else "none"] += 1
             if not len(after) or labels[reward_step + after[0]] != BURNER:
                 continue
             t_label = int(reward_step + after[0])
@@ -58,13 +77,20 @@ def main() -> None:
                 continue
             rows.append((index, t_label, int(later[0])))
             observations[index] = np.asarray(episode.observations)
-    out = {"episodes": len(rows), "burner_skills": burner_skills}
+    held_out = _held_out_trajectories(args.library, result.segments, n_episodes)
+    out = {"episodes": len(rows), "held_out_episodes": sum(r[0] in held_out for r in rows),
+           "burner_skills": burner_skills, "data_next_after_kettle_with_microwave_done": dict(next_subtask)}
     for name, column in (("at the label's start (the probe's states)", 1), ("at the segment's start", 2)):
         batch = th.as_tensor(np.stack([observations[r[0]][r[column]] for r in rows]), dtype=th.float32)
         with th.no_grad():
             probs = th.softmax(library.model.skill_prior(batch), dim=-1).numpy()
-        out[name] = {"p_burner_mean": round(float(probs[:, burner_skills].sum(1).mean()), 3),
+        p_burner = probs[:, burner_skills].sum(1)
+        out[name] = {"p_burner_mean": round(float(p_burner.mean()), 3),
                      "top_skill": dict(Counter(int(k) for k in probs.argmax(1)).most_common(4))}
+        split = np.array([r[0] in held_out for r in rows])
+        for part, rows_in in (("trained_on", ~split), ("held_out", split)):
+            if rows_in.any():
+                out[name][f"p_burner_mean_{part}"] = round(float(p_burner[rows_in].mean()), 3)
     offsets = np.array([r[2] - r[1] for r in rows])
     out["offset_segment_minus_label"] = {"median": float(np.median(offsets)),
                                          "p10_p90": np.percentile(offsets, [10, 90]).tolist()}
