@@ -66,3 +66,8 @@ variants:
   # The default extraction's K = 8 clusters of state differences stayed at 1.0 (NMI with the subtask labels 0.45);
   # these follow the subtasks (NMI 0.80, each object its own cluster; experiments/motion_skills_2026-12-24)
   extract_cl_motion_parts3_no_qvel_12k_auto_alpha_d_gamma095_single_arg_floor4: {base: extract_cl, parts: 3, embedder: {name: state, indices: [20, 21, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38]}, cluster: {n_skills: 7, diff: motion, motion_groups: [[0, 1], [2, 3], [4, 5], [6], [7, 8], [9], [10, 11, 12, 13, 14, 15, 16]]}, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.05, gamma: 0.95, per_skill_args: false, skill_ratio_floor: 1.0e-4}}
+  # the same library and settings with a skill-KL target of 0.02 instead of 0.05 (the policy held closer to the priors):
+  # of the row above's five seeds, seed 0 never had the burner rewarded (greedy, pi 0.85, on skills worth nothing after
+  # the kettle, prior 0.45) and seed 4 lost it to an over-valued skill of prior 0.17 (experiments/motion_skills_2026-12-24
+  # section 4); both are choices far from the priors, which give the burner 1/4-1/3 there
+  extract_cl_motion_parts3_no_qvel_12k_auto_alpha_d_kl02_gamma095_single_arg_floor4: {base: extract_cl, parts: 3, embedder: {name: state, indices: [20, 21, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38]}, cluster: {n_skills: 7, diff: motion, motion_groups: [[0, 1], [2, 3], [4, 5], [6], [7, 8], [9], [10, 11, 12, 13, 14, 15, 16]]}, pretrain: {max_steps: 12000, decoder_obs_exclude: [9, 10, 11, 12, 13, 14, 15, 16, 17]}, algo: {alpha_d: auto_0.5, target_kl_d: 0.02, gamma: 0.95, per_skill_args: false, skill_ratio_floor: 1.0e-4}}
