@@ -59,9 +59,9 @@ def main() -> None:
     for seg in result.segments:
         starts.setdefault(seg.trajectory, []).append((seg.start, seg.skill))
     rows, observations = [], {}
-    n_episodes, next_subtask = 0, Counter()
-    for index, episode in enumerate(load_kitchen_dataset(args.dataset).iterate_episodes()):
-        n_episodes += 1
+    next_subtask: Counter = Counter()
+    episodes = load_kitchen_dataset(args.dataset)
+    for index, episode in enumerate(episodes.iterate_episodes()):
         labels = np.asarray(episode.infos["subtask"])[: len(episode.actions)]
         for reward_step in np.flatnonzero(np.asarray(episode.rewards) > 0):
             if labels[reward_step] != KETTLE or MICROWAVE not in labels[:reward_step]:
@@ -69,7 +69,7 @@ def main() -> None:
             after = np.flatnonzero(labels[reward_step:] != KETTLE)
             following = labels[reward_step + after[0]] if len(after) else -1
             next_subtask[ALL_SUBTASKS[following] if following >= 0 else "none"] += 1
-            if not len(after) or labels[reward_step + after[0]] != BURNER:
+            if following != BURNER:
                 continue
             t_label = int(reward_step + after[0])
             later = [s for s, k in starts[index] if s > reward_step - 60 and k in burner_skills]
@@ -77,9 +77,10 @@ def main() -> None:
                 continue
             rows.append((index, t_label, int(later[0])))
             observations[index] = np.asarray(episode.observations)
-    held_out = _held_out_trajectories(args.library, result.segments, n_episodes)
+    held_out = _held_out_trajectories(args.library, result.segments, episodes.total_episodes)
     out = {"episodes": len(rows), "held_out_episodes": sum(r[0] in held_out for r in rows),
            "burner_skills": burner_skills, "data_next_after_kettle_with_microwave_done": dict(next_subtask)}
+    split = np.array([r[0] in held_out for r in rows])
     for name, column in (("at the label's start (the probe's states)", 1), ("at the segment's start", 2)):
         batch = th.as_tensor(np.stack([observations[r[0]][r[column]] for r in rows]), dtype=th.float32)
         with th.no_grad():
@@ -87,7 +88,6 @@ def main() -> None:
         p_burner = probs[:, burner_skills].sum(1)
         out[name] = {"p_burner_mean": round(float(p_burner.mean()), 3),
                      "top_skill": dict(Counter(int(k) for k in probs.argmax(1)).most_common(4))}
-        split = np.array([r[0] in held_out for r in rows])
         for part, rows_in in (("trained_on", ~split), ("held_out", split)):
             if rows_in.any():
                 out[name][f"p_burner_mean_{part}"] = round(float(p_burner[rows_in].mean()), 3)
