@@ -1,5 +1,6 @@
 """Motion-share clustering features (``ClusterConfig(diff='motion')``): the equation by hand, skills that follow which
-object moves where state differences do not, the fitted scale reused and saved, bad input, parts of clustered skills."""
+object moves where state differences do not, the fitted scale reused and saved, bad input, parts of clustered skills,
+column groups found from the data (``motion_groups='auto'``)."""
 
 import numpy as np
 import pytest
@@ -9,7 +10,14 @@ from sb3_extract.envs.kitchen import ALL_SUBTASKS, OBS_DIM, SUBTASK_INDICES, sub
 from sb3_extract.offline import ClusterConfig, SkillClusterer, extract_skills
 from sb3_extract.offline.extraction_io import load_extraction, save_extraction
 from sb3_extract.offline.labelled import extraction_in_parts
-from sb3_extract.offline.motion import group_motion, motion_features, window_motion
+from sb3_extract.offline.motion import (
+    find_motion_groups,
+    group_motion,
+    groups_from_columns,
+    groups_to_columns,
+    motion_features,
+    window_motion,
+)
 
 
 def test_motion_features_by_hand():
@@ -136,3 +144,92 @@ def test_subtask_object_columns_are_the_objects_joints():
     assert subtask_object_columns(("kettle",)) == ((SUBTASK_INDICES["kettle"] + 9).tolist(), [list(range(7))])
     with pytest.raises(ValueError, match="distinct subtask names"):
         subtask_object_columns(("kettle", "kettle"))
+
+
+def _objects_with_noise(n_traj=6, seed=0, still_noise=0.002):
+    """Columns 0-2 one object (a position and two angles moved together, at its own scale each), column 3 another,
+    column 4 a part that never moves (sensor noise only), column 5 a third object moved in about one episode in
+    three; every column carries the noise."""
+    rng = np.random.default_rng(seed)
+    trajs = []
+    for i in range(n_traj):
+        rows, state = [], np.zeros(6)
+        for obj in rng.permutation([0, 1, 0, 1] + ([2] if i % 3 == 0 else [])):
+            for t in int(rng.integers(20, 40)) * [0] + int(rng.integers(10, 20)) * [1]:
+                if t and obj == 0:
+                    state[:3] += [0.05, 0.2, -0.01]
+                elif t and obj == 1:
+                    state[3] += 0.1
+                elif t:
+                    state[5] -= 0.3
+                rows.append(state + rng.normal(scale=still_noise, size=6))
+        trajs.append(np.asarray(rows, dtype=np.float32))
+    return trajs
+
+
+def test_find_motion_groups_joins_what_moves_together_and_leaves_out_still_columns():
+    trajs = _objects_with_noise()
+    assert find_motion_groups(trajs, past=2, future=10) == ((0, 1, 2), (3,), (5,))
+    # exact zeros (no sensor noise) are still columns too, and the grouping does not depend on the window
+    assert find_motion_groups(_objects_with_noise(still_noise=0.0), past=0, future=1) == ((0, 1, 2), (3,), (5,))
+    of_column = groups_to_columns(((0, 1, 2), (3,), (5,)), dim=6)
+    np.testing.assert_array_equal(of_column, [0, 0, 0, 1, -1, 2])
+    assert groups_from_columns(of_column) == ((0, 1, 2), (3,), (5,))
+    with pytest.raises(ValueError, match="No column of the 6-d embedding moves"):
+        find_motion_groups([np.zeros((50, 6), np.float32)], past=2, future=10)
+
+
+def test_auto_motion_groups_cluster_as_the_groups_they_find_and_are_saved(tmp_path):
+    trajs = _objects_with_noise(seed=1)
+    config = ClusterConfig(n_skills=3, diff="motion", motion_past=2, motion_future=10, motion_groups="auto")
+    auto = extract_skills(trajs, config)
+    given = extract_skills(trajs, ClusterConfig(n_skills=3, diff="motion", motion_past=2, motion_future=10,
+                                                motion_groups=[[0, 1, 2], [3], [5]]))
+    assert auto.clusterer.fitted_motion_groups == ((0, 1, 2), (3,), (5,))
+    assert auto.stats["fit"]["motion_groups"] == [[0, 1, 2], [3], [5]]
+    assert auto.clusterer.dim == 3  # one feature per found group
+    for x, y in zip(auto.labels, given.labels, strict=True):
+        np.testing.assert_array_equal(x, y)
+    # labelling new demos keeps the fitted groups: in these the third object never moves, a refit would drop it
+    new = [t for i, t in enumerate(_objects_with_noise(n_traj=6, seed=7)) if i % 3]
+    assert (5,) not in find_motion_groups(new, 2, 10)
+    loaded = SkillClusterer.load(auto.clusterer.save(tmp_path / "clusterer"))
+    assert loaded.config == config and loaded.fitted_motion_groups == ((0, 1, 2), (3,), (5,))
+    for x, y in zip(loaded.predict(new), auto.clusterer.predict(new), strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert loaded.features(new).shape[1] == 3
+    with pytest.raises(ValueError, match="found its groups on 6-d embeddings, these are 5-d"):
+        loaded.predict([t[:, :5] for t in new])
+    arrays = auto.clusterer.to_arrays()
+    del arrays["motion_group_of_column"]
+    with pytest.raises(ValueError, match="motion_group_of_column"):
+        SkillClusterer.from_arrays(arrays)
+    with pytest.raises(ValueError, match="lists of column indices, None or 'auto'"):
+        ClusterConfig(diff="motion", motion_groups="objects")
+
+
+def test_auto_motion_groups_from_the_command_line(tmp_path, capsys):
+    import json
+
+    from sb3_extract.cli import main
+    from sb3_extract.offline.datasets import Trajectory, TrajectoryDataset
+
+    # an arm (columns 0-1) that moves at every step, then the objects of _objects_with_noise (columns 2-7)
+    rng = np.random.default_rng(3)
+    trajs = [np.hstack([np.cumsum(rng.normal(scale=0.1, size=(len(t), 2)), axis=0), t]).astype(np.float32)
+             for t in _objects_with_noise(seed=2)]
+    dataset = TrajectoryDataset([Trajectory(observations=t, actions=np.zeros((len(t), 2), np.float32), name=f"d{i}")
+                                 for i, t in enumerate(trajs)], action_low=-np.ones(2), action_high=np.ones(2))
+    dataset.to_npz(tmp_path / "objects.npz")
+    args = ["extract", "--dataset", str(tmp_path / "objects.npz"), "--embedder", "state", "--n-skills", "3",
+            "--diff", "motion", "--motion-groups", "auto", "--motion-past", "2", "--motion-future", "10",
+            "--cache-dir", "none", "--no-progress-bar"]
+    assert main([*args, "--out", str(tmp_path / "extraction")]) == 0
+    meta = json.loads((tmp_path / "extraction" / "clustering.json").read_text())
+    assert meta["config"]["motion_groups"] == "auto"
+    assert meta["fit_info"]["motion_groups"] == [[2, 3, 4], [5], [7]]  # the arm and the still column left out
+    still = TrajectoryDataset([Trajectory(observations=np.zeros((30, 2), np.float32), actions=np.zeros((30, 2),
+                               np.float32), name="still")], action_low=-np.ones(2), action_high=np.ones(2))
+    still.to_npz(tmp_path / "still.npz")
+    assert main([*args[:2], str(tmp_path / "still.npz"), *args[3:], "--out", str(tmp_path / "none")]) == 2
+    assert "No column of the 2-d embedding moves" in capsys.readouterr().err

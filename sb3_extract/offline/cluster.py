@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from sb3_extract.atomic import atomic_write
-from sb3_extract.offline.motion import motion_features
+from sb3_extract.offline.motion import find_motion_groups, groups_from_columns, groups_to_columns, motion_features
 
 logger = logging.getLogger(__name__)
 
@@ -96,8 +96,10 @@ class ClusterConfig:
     """``diff='motion'``: steps before ``t`` in the window."""
     motion_future: int = 60
     """``diff='motion'``: steps from ``t`` on in the window (an approach takes the share of what it leads to)."""
-    motion_groups: tuple[tuple[int, ...], ...] | None = None
-    """``diff='motion'``: embedding columns summed into one feature (e.g. one object's joints); None: each column."""
+    motion_groups: tuple[tuple[int, ...], ...] | str | None = None
+    """``diff='motion'``: embedding columns summed into one feature (e.g. one object's joints); None: each column;
+    ``'auto'``: the columns that move together, found when fitting (:func:`~sb3_extract.offline.motion.find_motion_groups`)
+    and saved with the clusterer."""
     motion_floor: float = 0.05
     """``diff='motion'``: added to the shares' denominator, so steps around which nothing moves stay near 0."""
 
@@ -109,7 +111,11 @@ class ClusterConfig:
         if self.motion_past < 0 or self.motion_future < 1 or self.motion_floor < 0:
             raise ValueError(f"motion_past must be >= 0, motion_future >= 1 and motion_floor >= 0, got "
                              f"{self.motion_past}, {self.motion_future} and {self.motion_floor}")
-        if self.motion_groups is not None:  # JSON gives lists: stored as tuples, so a config compares equal to its copy
+        if isinstance(self.motion_groups, str):
+            if self.motion_groups != "auto":
+                raise ValueError(f"motion_groups must be lists of column indices, None or 'auto', got "
+                                 f"{self.motion_groups!r}")
+        elif self.motion_groups is not None:  # JSON gives lists: stored as tuples, so a config compares equal to its copy
             groups = tuple(tuple(int(j) for j in group) for group in self.motion_groups)
             if not groups or not all(groups):
                 raise ValueError(f"motion_groups must be non-empty lists of column indices, got {self.motion_groups}")
@@ -333,10 +339,18 @@ class SkillClusterer:
         self.fit_info: dict[str, Any] = {}
         self.motion_scale: np.ndarray | None = None
         """``diff='motion'``: the per-group scale :math:`c_g` fitted with the centres (reused to label new data)."""
+        self.motion_group_of_column: np.ndarray | None = None
+        """``motion_groups='auto'``: each embedding column's group found when fitting, -1 for a still column (reused
+        to label new data)."""
 
     @property
     def is_fitted(self) -> bool:
         return self.centres is not None
+
+    @property
+    def fitted_motion_groups(self) -> tuple[tuple[int, ...], ...] | None:
+        """``motion_groups='auto'``: the column groups found when fitting (None before, or for given groups)."""
+        return None if self.motion_group_of_column is None else groups_from_columns(self.motion_group_of_column)
 
     @property
     def dim(self) -> int | None:
@@ -348,7 +362,18 @@ class SkillClusterer:
         if cfg.diff == "motion":
             if not fitting and self.motion_scale is None:
                 raise ValueError("This diff='motion' clusterer has no fitted motion scale: call fit() or load() first.")
-            features, scale = motion_features(embeddings, cfg.motion_groups, cfg.motion_past, cfg.motion_future,
+            groups = cfg.motion_groups
+            if groups == "auto":
+                dim = embeddings[0].shape[1]
+                if fitting:
+                    found = find_motion_groups(embeddings, cfg.motion_past, cfg.motion_future)
+                    self.motion_group_of_column = groups_to_columns(found, dim)
+                elif self.motion_group_of_column is None or len(self.motion_group_of_column) != dim:
+                    fitted = None if self.motion_group_of_column is None else len(self.motion_group_of_column)
+                    raise ValueError(f"This motion_groups='auto' clusterer found its groups on {fitted}-d embeddings, "
+                                     f"these are {dim}-d: use the embedder the clustering was fitted with")
+                groups = self.fitted_motion_groups
+            features, scale = motion_features(embeddings, groups, cfg.motion_past, cfg.motion_future,
                                               cfg.motion_floor, scale=None if fitting else self.motion_scale)
             if fitting:
                 self.motion_scale = scale
@@ -421,6 +446,8 @@ class SkillClusterer:
             "n_iter": int(model.n_iter_),
             "seconds": time.perf_counter() - start,
         }
+        if self.motion_group_of_column is not None:  # motion_groups='auto': what was found, for the extraction's stats
+            self.fit_info["motion_groups"] = [list(group) for group in self.fitted_motion_groups or ()]
 
     def predict_raw(self, embeddings: list[np.ndarray]) -> list[np.ndarray]:
         """Unsmoothed nearest-centre labels per trajectory."""
@@ -454,6 +481,8 @@ class SkillClusterer:
         }
         if self.motion_scale is not None:
             arrays["motion_scale"] = np.asarray(self.motion_scale, dtype=np.float64)
+        if self.motion_group_of_column is not None:
+            arrays["motion_group_of_column"] = np.asarray(self.motion_group_of_column, dtype=np.int64)
         return arrays
 
     @classmethod
@@ -472,6 +501,11 @@ class SkillClusterer:
             if "motion_scale" not in arrays:
                 raise ValueError("A diff='motion' clusterer's arrays lack 'motion_scale' (saved by an incomplete writer).")
             clusterer.motion_scale = np.asarray(arrays["motion_scale"], dtype=np.float64)
+            if config.motion_groups == "auto":
+                if "motion_group_of_column" not in arrays:
+                    raise ValueError("A motion_groups='auto' clusterer's arrays lack 'motion_group_of_column' (saved by "
+                                     "an incomplete writer).")
+                clusterer.motion_group_of_column = np.asarray(arrays["motion_group_of_column"], dtype=np.int64)
         return clusterer
 
     def save(self, path: str | Path) -> Path:

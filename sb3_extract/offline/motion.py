@@ -22,6 +22,20 @@ share of the motion around ``t``: an approach to an object already takes that ob
 follows it (the future window is the longer one), steps just after an object's motion keep its share for ``p``
 steps, and steps around which nothing moves are near 0. The window looks ahead: this is an offline extraction of
 recorded trajectories.
+
+``motion_groups='auto'`` finds the groups from the data (:func:`find_motion_groups`): the columns of one object move
+together and those of different objects at different times. A column *moves* when its net displacement over the
+window, :math:`D_{t,j} = |x_{\\min(T-1, t+h),j} - x_{\\max(0, t-p),j}|`, has a 99th percentile above
+``MOTION_SIGNAL_RATIO`` times its median (white sensor noise alone gives 3.8 whatever the window, an object moved in a
+few percent of the frames hundreds or more). Moving columns are joined by average-linkage clustering of the
+correlations, over all frames, of their windowed motion above its noise level, :math:`\\max(0, W_{t,j} - q_{10}(W_{\\cdot,j}))`
+(the 10th percentile: a column is still at least a tenth of the time), cut at ``MOTION_GROUP_MIN_CORRELATION``. Columns
+that never move beyond their noise are left out: summed into a group they would add only noise, and alone, scaled by
+their own :math:`c_g`, their noise would weigh as much as an object's motion. So are columns that move most of the time
+(an arm's joints: their median displacement is large): the groups are of columns that are still most of the time and
+move now and then, as a scene's objects do. On the kitchen's data (``benchmarks/results/experiments/
+motion_skills_2026-12-24``, section 7) it finds the subtasks' objects as ``subtask_object_columns()`` groups them, less
+the hinge cabinet's still door, and leaves out the robot's joints.
 """
 
 from __future__ import annotations
@@ -30,11 +44,31 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["MOTION_SCALE_QUANTILE", "group_motion", "motion_features", "motion_scale", "window_motion"]
+__all__ = [
+    "MOTION_GROUP_MIN_CORRELATION",
+    "MOTION_NOISE_QUANTILE",
+    "MOTION_SCALE_QUANTILE",
+    "MOTION_SIGNAL_RATIO",
+    "find_motion_groups",
+    "group_motion",
+    "groups_from_columns",
+    "groups_to_columns",
+    "motion_features",
+    "motion_scale",
+    "window_motion",
+]
 
 #: quantile of the windowed motion that scales each group: high enough to reach the motion of a rarely moved object,
 #: below the few fastest frames
 MOTION_SCALE_QUANTILE = 99.0
+#: quantile of a column's windowed motion taken as its noise level (``motion_groups='auto'``)
+MOTION_NOISE_QUANTILE = 10.0
+#: a column moves when the 99th percentile of its net displacement over the window is this many times the median; on
+#: the kitchen's data the still hinge door's column gives 3.1, white noise 3.8, the subtasks' objects 1,000 or more
+MOTION_SIGNAL_RATIO = 10.0
+#: moving columns whose windowed motion correlates at least this much (average linkage) form one group; on the kitchen's
+#: data the columns of one object correlate 0.94-1.0 and those of different objects -0.26-0.1
+MOTION_GROUP_MIN_CORRELATION = 0.5
 
 
 def group_motion(embedding: np.ndarray, groups: Sequence[Sequence[int]] | None) -> np.ndarray:
@@ -93,3 +127,52 @@ def motion_features(
     scaled = np.concatenate(windows) / scale
     shares = scaled / (floor + scaled.sum(axis=1, keepdims=True))
     return shares.astype(np.float32), np.asarray(scale, dtype=np.float64)
+
+
+def find_motion_groups(embeddings: list[np.ndarray], past: int, future: int) -> tuple[tuple[int, ...], ...]:
+    """Column groups that move together, found from the data (``motion_groups='auto'``; see the module docstring).
+
+    :param embeddings: per trajectory ``(T_i, D)`` embeddings
+    :param past: ``p``, steps before ``t`` in the window
+    :param future: ``h``, steps from ``t`` on in the window
+    :return: groups of column indices, each sorted, ordered by their first column; still columns are in none
+    """
+    from scipy.cluster.hierarchy import fcluster, linkage
+
+    displacement = np.concatenate([_net_displacement(np.asarray(emb, dtype=np.float64), past, future)
+                                   for emb in embeddings])
+    peak = np.percentile(displacement, MOTION_SCALE_QUANTILE, axis=0)
+    moving = np.flatnonzero((peak > 0) & (peak > MOTION_SIGNAL_RATIO * np.median(displacement, axis=0)))
+    if len(moving) == 0:
+        raise ValueError(f"No column of the {displacement.shape[1]}-d embedding moves beyond its noise (99th percentile "
+                         f"of its net displacement over the window > {MOTION_SIGNAL_RATIO:g} x its median): "
+                         "motion_groups='auto' needs columns that are still most of the time and move now and then "
+                         "(objects' state columns), else give motion_groups as lists of column indices")
+    if len(moving) == 1:
+        return ((int(moving[0]),),)
+    windows = np.concatenate([window_motion(group_motion(emb, None)[:, moving], past, future) for emb in embeddings])
+    above_noise = np.maximum(windows - np.percentile(windows, MOTION_NOISE_QUANTILE, axis=0), 0.0)
+    tree = linkage(above_noise.T, method="average", metric="correlation")
+    labels = fcluster(tree, t=1.0 - MOTION_GROUP_MIN_CORRELATION, criterion="distance")
+    groups = [tuple(int(j) for j in moving[labels == label]) for label in np.unique(labels)]
+    return tuple(sorted(groups))
+
+
+def _net_displacement(embedding: np.ndarray, past: int, future: int) -> np.ndarray:
+    """:math:`D_{t,j}`: each column's displacement from step ``t - past`` to ``t + future`` (cut at the ends)."""
+    steps = np.arange(len(embedding))
+    return np.abs(embedding[np.minimum(steps + future, len(embedding) - 1)] - embedding[np.maximum(steps - past, 0)])
+
+
+def groups_to_columns(groups: Sequence[Sequence[int]], dim: int) -> np.ndarray:
+    """Each of ``dim`` columns' group index, -1 for a column in none (how a clusterer saves fitted groups)."""
+    of_column = np.full(dim, -1, dtype=np.int64)
+    for g, group in enumerate(groups):
+        of_column[list(group)] = g
+    return of_column
+
+
+def groups_from_columns(of_column: np.ndarray) -> tuple[tuple[int, ...], ...]:
+    """The inverse of :func:`groups_to_columns`."""
+    of_column = np.asarray(of_column, dtype=np.int64)
+    return tuple(tuple(int(j) for j in np.flatnonzero(of_column == g)) for g in range(int(of_column.max()) + 1))
