@@ -67,7 +67,7 @@ MOTION_NOISE_QUANTILE = 10.0
 #: the kitchen's data the still hinge door's column gives 3.1, white noise 3.8, the subtasks' objects 1,000 or more
 MOTION_SIGNAL_RATIO = 10.0
 #: moving columns whose windowed motion correlates at least this much (average linkage) form one group; on the kitchen's
-#: data the columns of one object correlate 0.94-1.0 and those of different objects -0.26-0.1
+#: data the columns of one object correlate 0.94-1.00 and those of different objects -0.26 to 0.02
 MOTION_GROUP_MIN_CORRELATION = 0.5
 
 
