@@ -11,6 +11,7 @@ from sb3_extract.offline import ClusterConfig, SkillClusterer, extract_skills
 from sb3_extract.offline.extraction_io import load_extraction, save_extraction
 from sb3_extract.offline.labelled import extraction_in_parts
 from sb3_extract.offline.motion import (
+    MOTION_SCALE_FLOOR,
     find_motion_groups,
     group_motion,
     groups_from_columns,
@@ -37,6 +38,14 @@ def test_motion_features_by_hand():
     np.testing.assert_allclose(fitted, np.percentile(np.vstack([windows, np.zeros((4, 2))]), 99.0, axis=0))
     _, still = motion_features([np.zeros((4, 3), np.float32)], groups, 1, 2, 0.5)
     np.testing.assert_array_equal(still, [1.0, 1.0])
+    # a group that barely moves is scaled as if it moved MOTION_SCALE_FLOOR times the groups' median
+    bumped = np.zeros((40, 3), np.float32)
+    bumped[10:20, :2] = np.arange(10)[:, None]  # group 0 moves 1 per step
+    bumped[30, 2] = 1e-3  # group 1 is bumped once
+    _, floored = motion_features([bumped], groups, 1, 2, 0.5)
+    peaks = np.percentile(window_motion(group_motion(bumped, groups), 1, 2), 99.0, axis=0)
+    assert peaks[1] < MOTION_SCALE_FLOOR * np.median(peaks)
+    np.testing.assert_allclose(floored, [peaks[0], MOTION_SCALE_FLOOR * np.median(peaks)])
 
 
 def _arm_and_objects(n_traj=8, seed=0):

@@ -14,14 +14,16 @@ per-step embeddings :math:`x_t` (``t = 0..T-1``) and column groups :math:`g`:
 
     f_{t,g} = \\frac{W_{t,g} / c_g}{\\epsilon + \\sum_{g'} W_{t,g'} / c_{g'}}
 
-with ``p = motion_past`` steps before and ``h = motion_future`` steps from ``t`` on, :math:`c_g` the 99th percentile
-of :math:`W_{\\cdot,g}` over the frames the clustering is fitted on (so a kettle's seven joints and a switch's one
-weigh alike; a lower quantile lets the sensor noise of an object moved in only 3 % of the frames, the kitchen's
-hinge cabinet, outweigh the others' motion), and :math:`\\epsilon` = ``motion_floor``. :math:`f_t` is each group's
-share of the motion around ``t``: an approach to an object already takes that object's share from the motion that
-follows it (the future window is the longer one), steps just after an object's motion keep its share for ``p``
-steps, and steps around which nothing moves are near 0. The window looks ahead: this is an offline extraction of
-recorded trajectories.
+with ``p = motion_past`` steps before and ``h = motion_future`` steps from ``t`` on,
+:math:`c_g = \\max(q_{99}(W_{\\cdot,g}), \\phi \\, \\mathrm{median}_{g'} q_{99}(W_{\\cdot,g'}))` with the 99th
+percentile over the frames the clustering is fitted on (so a kettle's seven joints and a switch's one weigh alike; a
+lower quantile lets the sensor noise of an object moved in only 3 % of the frames, the kitchen's hinge cabinet,
+outweigh the others' motion) and :math:`\\phi` = ``MOTION_SCALE_FLOOR`` (a group that barely ever moves, such as a
+knob the arm only bumps, would otherwise weigh its bumps as much as another object's use), and :math:`\\epsilon` =
+``motion_floor``. :math:`f_t` is each group's share of the motion around ``t``: an approach to an object already takes
+that object's share from the motion that follows it (the future window is the longer one), steps just after an
+object's motion keep its share for ``p`` steps, and steps around which nothing moves are near 0. The window looks
+ahead: this is an offline extraction of recorded trajectories.
 
 ``motion_groups='auto'`` finds the groups from the data (:func:`find_motion_groups`): the columns of one object move
 together and those of different objects at different times. A column *moves* when its net displacement over the
@@ -47,6 +49,7 @@ import numpy as np
 __all__ = [
     "MOTION_GROUP_MIN_CORRELATION",
     "MOTION_NOISE_QUANTILE",
+    "MOTION_SCALE_FLOOR",
     "MOTION_SCALE_QUANTILE",
     "MOTION_SIGNAL_RATIO",
     "find_motion_groups",
@@ -61,6 +64,10 @@ __all__ = [
 #: quantile of the windowed motion that scales each group: high enough to reach the motion of a rarely moved object,
 #: below the few fastest frames
 MOTION_SCALE_QUANTILE = 99.0
+#: no group's scale below this fraction of the groups' median scale: on the kitchen's 21 object positions the two knobs
+#: no subtask turns (99th percentiles 0.006-0.019, the moved objects' 0.48-2.5) took a cluster of their own without it
+#: (NMI with the subtask labels 0.754 instead of 0.80); the subtasks' objects stay far above it
+MOTION_SCALE_FLOOR = 0.2
 #: quantile of a column's windowed motion taken as its noise level (``motion_groups='auto'``)
 MOTION_NOISE_QUANTILE = 10.0
 #: a column moves when the 99th percentile of its net displacement over the window is this many times the median; on
@@ -88,9 +95,11 @@ def window_motion(motion: np.ndarray, past: int, future: int) -> np.ndarray:
 
 
 def motion_scale(windows: list[np.ndarray]) -> np.ndarray:
-    """:math:`c_g`: the 99th percentile of each group's windowed motion over all frames (1 for a group that never
-    moves, so it stays 0 instead of dividing by 0)."""
+    """:math:`c_g`: the 99th percentile of each group's windowed motion over all frames, at least ``MOTION_SCALE_FLOOR``
+    times the groups' median of it (1 where all of that is 0: a group that never moves stays 0 instead of dividing by
+    0)."""
     scale = np.percentile(np.concatenate(windows), MOTION_SCALE_QUANTILE, axis=0)
+    scale = np.maximum(scale, MOTION_SCALE_FLOOR * np.median(scale))
     return np.where(scale > 0, scale, 1.0)
 
 

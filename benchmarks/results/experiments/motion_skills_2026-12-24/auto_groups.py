@@ -47,6 +47,7 @@ def main() -> None:
         "subtask objects, auto": (task_columns, "auto"),
         "all object columns, auto": (OBJECT_COLUMNS, "auto"),
         "robot positions and all object columns, auto": (list(range(9)) + OBJECT_COLUMNS, "auto"),
+        "the whole observation, auto": (list(range(observations[0].shape[1])), "auto"),
     }
     out, reference = {}, None
     for name, (columns, groups) in runs.items():
@@ -57,6 +58,7 @@ def main() -> None:
         lengths = [len(seg) for seg in result.segments]
         found = result.clusterer.fitted_motion_groups or groups
         out[name] = {"columns": columns, "groups": [[columns[j] for j in group] for group in found],
+                     "scale": [round(float(c), 4) for c in result.clusterer.motion_scale],
                      "same_clusters_as_layout": round(matched_share(reference, flat), 5),
                      "steps_differing_from_layout": int(round((1 - matched_share(reference, flat)) * len(flat))),
                      **agreement(subtasks, result.labels, lengths)}
