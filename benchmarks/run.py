@@ -27,7 +27,8 @@ A few episodes per milestone keep the curves cheap but move a seed's mean by a s
 next. ``--final-episodes N`` evaluates each run at its budget once more, with ``N`` episodes per policy mode on an
 env seeded ``20000 + seed`` (the milestones use ``10000 + seed``), one row per run in ``<out>/<table>_final.csv``
 (the columns above up to ``return_stochastic_std``, then ``episodes,eval_wall_s,config``); a finished sweep rerun with
-the flag only evaluates. ``report`` adds those rows' table.
+the flag only evaluates. ``--final-at 300000,1000000`` does the same at those milestones of a longer run (their
+models are kept beside the latest checkpoint until evaluated, and after). ``report`` adds those rows' table.
 
 Resuming: rows already in the CSV (same method, seed, milestone) are never recomputed; after every evaluation a run
 saves its model and replay buffer (``<out>/cache/runs/<method>/seed<k>/``; another ``--table``'s under
@@ -103,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--final-episodes", type=int, default=0, metavar="N",
                         help="once a run is at its budget, evaluate it again with N episodes per policy mode on "
                              "starts of their own (<table>_final.csv; 0: no final evaluation)")
+    parser.add_argument("--final-at", default="", metavar="STEPS",
+                        help="comma-separated milestones that get a final evaluation too (their models are kept), "
+                             "e.g. 300000,1000000 for a run to 3M")
     parser.add_argument("--dataset", default=None, help="kitchen Minari dataset folder (default: generate one)")
     parser.add_argument("--out", default="benchmarks/results", help="results folder (CSV, plot, table, cache/)")
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML settings of the methods (and variants)")

@@ -719,6 +719,32 @@ def test_final_evaluation_runs_once_per_run_at_its_budget(tmp_path):
         _load_script("run.py").main(["--final-episodes", "-1", "--methods", "sac", "--out", str(tmp_path / "x")])
 
 
+def test_final_evaluations_at_kept_milestones_of_a_longer_run(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY_CONFIG)
+    out = tmp_path / "results"
+    common = ["--methods", "sac", "--seeds", "0", "--eval-every", "40", "--eval-episodes", "1", "--jobs", "1",
+              "--out", str(out), "--config", str(config), "--final-episodes", "2"]
+    log = _run("--env-steps", "120", "--final-at", "40", *common)
+    assert "[sac seed 0] final evaluation at 40 env steps, 2 episodes" in log
+    assert sorted(int(r["env_steps"]) for r in _rows(out / "kitchen_final.csv")) == [40, 120]
+    # the milestone's model stays beside the latest checkpoint; the others' files go
+    run_files = sorted(p.name for p in (out / "cache" / "runs" / "sac" / "seed0").iterdir()
+                       if p.suffix in (".zip", ".pkl"))
+    assert run_files == ["buffer_120.pkl", "model_120.zip", "model_40.zip"]
+    # a rerun asking for a milestone whose model was not kept says so and evaluates nothing else again
+    before = (out / "kitchen_final.csv").read_text()
+    log = _run("--env-steps", "120", "--final-at", "40,80", *common)
+    assert "no final evaluation at 80 env steps" in log and "no model was kept there" in log
+    assert (out / "kitchen_final.csv").read_text() == before
+    main = _load_script("run.py").main
+    with pytest.raises(ValueError, match="--final-at needs --final-episodes"):
+        main(["--final-at", "40", "--methods", "sac", "--out", str(tmp_path / "x")])
+    with pytest.raises(ValueError, match=r"positive multiples of --eval-every \(40\), got \[50\]"):
+        main(["--final-at", "50", "--eval-every", "40", "--final-episodes", "2", "--methods", "sac", "--out",
+              str(tmp_path / "x")])
+
+
 def test_final_table_by_hand(tmp_path):
     path = tmp_path / "kitchen_final.csv"
     for seed, ret in ((1, 2.0), (0, 3.0)):

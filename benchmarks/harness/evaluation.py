@@ -9,6 +9,7 @@ import fcntl
 import json
 import os
 import time
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -104,9 +105,11 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def save_checkpoint(run_dir: Path, model: Any, state: dict[str, Any], milestone: int) -> dict[str, Any]:
+def save_checkpoint(run_dir: Path, model: Any, state: dict[str, Any], milestone: int,
+                    keep: Collection[int] = ()) -> dict[str, Any]:
     """Model + replay buffer under names carrying the milestone, then ``state.json`` (the commit point), then
-    the older files are removed: a crash at any moment leaves one complete checkpoint."""
+    the older files are removed: a crash at any moment leaves one complete checkpoint. The models of the milestones
+    in ``keep`` stay (``run.py --final-at``: evaluated once more after the run moved on)."""
     model_name, buffer_name = f"model_{milestone}.zip", f"buffer_{milestone}.pkl"
     model.save(run_dir / f"tmp_{model_name}")
     os.replace(run_dir / f"tmp_{model_name}", run_dir / model_name)
@@ -115,8 +118,9 @@ def save_checkpoint(run_dir: Path, model: Any, state: dict[str, Any], milestone:
     state = {**state, "milestone": milestone, "env_steps": int(model.num_timesteps), "model": model_name,
              "buffer": buffer_name}
     _write_json(run_dir / STATE_FILE, state)
+    kept = {model_name, buffer_name, *(f"model_{m}.zip" for m in keep)}
     for old in list(run_dir.glob("model_*.zip")) + list(run_dir.glob("buffer_*.pkl")):
-        if old.name not in (model_name, buffer_name):
+        if old.name not in kept:
             old.unlink()
     return state
 
@@ -181,7 +185,8 @@ def run_one(task: dict[str, Any]) -> str:
     todo = [m for m in points if m not in done]
     tag = f"[{method} seed {seed}]"
     episodes = int(task.get("final_episodes") or 0)
-    final_todo = episodes > 0 and not finished_final(final_path(csv_path), method, seed, points[-1], episodes)
+    final_points = final_milestones(task, points) if episodes > 0 else []
+    final_todo = [m for m in final_points if not finished_final(final_path(csv_path), method, seed, m, episodes)]
     if not todo and not final_todo:
         return f"{tag} all {len(points)} evaluations already in {csv_path}: skipped"
     identity = short_hash([method, config[method], config["env"], task["dataset"], task.get("library")])
@@ -194,9 +199,10 @@ def run_one(task: dict[str, Any]) -> str:
         return f"{tag} is running in another process: skipped here"
     try:
         summary = _train_and_evaluate(task, method, seed, config, csv_path, run_dir, points, tag, identity)
-        if final_todo:
-            summary += "\n" + _final_evaluation(task, method, seed, config, csv_path, run_dir, points[-1], tag,
-                                                 identity)
+        for milestone in final_todo:  # those the training loop has not evaluated on its way (a rerun, a time limit)
+            if not finished_final(final_path(csv_path), method, seed, milestone, episodes):
+                summary += "\n" + _final_evaluation(task, method, seed, config, csv_path, run_dir, milestone, tag,
+                                                     identity)
         return summary
     finally:
         lock.close()
@@ -222,32 +228,40 @@ def _checked_state(run_dir: Path, identity: str, tag: str) -> dict[str, Any] | N
     return state
 
 
+def final_milestones(task: dict[str, Any], points: list[int]) -> list[int]:
+    """The milestones a run gets a final evaluation at: its budget, and those of ``task["final_at"]`` it passes."""
+    return sorted({points[-1], *(int(m) for m in task.get("final_at") or () if int(m) in points)})
+
+
 def _final_evaluation(task: dict[str, Any], method: str, seed: int, config: dict[str, Any], csv_path: Path,
-                      run_dir: Path, budget: int, tag: str, identity: str) -> str:
-    """Evaluate the run's checkpoint at ``budget`` with ``task["final_episodes"]`` episodes per policy mode, on an env
-    seeded ``FINAL_SEED_OFFSET + seed`` (starts the milestone evaluations never saw); one row in ``<table>_final.csv``.
+                      run_dir: Path, milestone: int, tag: str, identity: str) -> str:
+    """Evaluate the run's model at ``milestone`` (its budget, or one ``--final-at`` kept) with
+    ``task["final_episodes"]`` episodes per policy mode, on an env seeded ``FINAL_SEED_OFFSET + seed`` (starts the
+    milestone evaluations never saw); one row in ``<table>_final.csv``.
 
     A milestone's few episodes move a seed's mean by a subtask or more between neighbouring evaluations; this one
-    measures where the run ended with as many episodes as asked for."""
+    measures where the run was with as many episodes as asked for."""
     episodes = int(task["final_episodes"])
     state = _checked_state(run_dir, identity, tag) or {}
-    if state.get("milestone") != budget:
-        return (f"{tag} no final evaluation: its checkpoint is at {state.get('milestone', 'no')} env steps, not at "
-                f"the budget ({budget}); run it to the budget first")
+    model_path = run_dir / f"model_{milestone}.zip"
+    if state.get("milestone", -1) < milestone or not model_path.exists():
+        return (f"{tag} no final evaluation at {milestone} env steps: its checkpoint is at "
+                f"{state.get('milestone', 'no')} env steps" + ("" if state.get("milestone", -1) < milestone else
+                                                                 " and no model was kept there (--final-at)"))
     env = _run_env(task, config, method, FINAL_SEED_OFFSET + seed)
     try:
-        model = _algo_class(builtin(config, method)).load(run_dir / state["model"], env=env, device="cpu")
+        model = _algo_class(builtin(config, method)).load(model_path, env=env, device="cpu")
         start = time.perf_counter()
         scores = evaluate(model, env, episodes)
         wall = time.perf_counter() - start
     finally:
         env.close()
     append_row(final_path(csv_path), {
-        "method": method, "seed": seed, "env_steps": budget, **score_cells(scores), "episodes": episodes,
+        "method": method, "seed": seed, "env_steps": milestone, **score_cells(scores), "episodes": episodes,
         "eval_wall_s": f"{wall:.1f}",
         "config": identity,
     }, columns=FINAL_COLUMNS)
-    return (f"{tag} final evaluation at {budget} env steps, {episodes} episodes: return {scores['det']:.2f} "
+    return (f"{tag} final evaluation at {milestone} env steps, {episodes} episodes: return {scores['det']:.2f} "
             f"(deterministic) {scores['sto']:.2f} (stochastic)")
 
 
@@ -302,8 +316,11 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
             model.learn(point - model.num_timesteps, reset_num_timesteps=False)
             last_chunk_s = time.perf_counter() - start
             state["train_wall_s"] += last_chunk_s
+        finals = final_milestones(task, points) if int(task.get("final_episodes") or 0) > 0 else []
         if point != state["milestone"]:
-            state = save_checkpoint(run_dir, model, state, point)
+            state = save_checkpoint(run_dir, model, state, point, keep=finals)
+            if point in finals[:-1]:  # an earlier milestone's final evaluation now, not only once the run ends
+                print(_final_evaluation(task, method, seed, config, csv_path, run_dir, point, tag, identity), flush=True)
         if point in todo:
             start = time.perf_counter()
             scores = evaluate(model, eval_env, int(task["eval_episodes"]))

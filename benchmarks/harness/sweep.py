@@ -252,6 +252,13 @@ def sweep(args: argparse.Namespace) -> int:
         raise ValueError("--eval-every and --eval-episodes must be positive")
     if args.final_episodes < 0:
         raise ValueError(f"--final-episodes takes 0 (no final evaluation) or a number of episodes, got {args.final_episodes}")
+    final_at = [int(m) for m in str(getattr(args, "final_at", "") or "").split(",") if m.strip()]
+    if final_at and args.final_episodes <= 0:
+        raise ValueError("--final-at needs --final-episodes N (the episodes of those final evaluations)")
+    bad_final = [m for m in final_at if m <= 0 or m % args.eval_every]
+    if bad_final:
+        raise ValueError(f"--final-at takes milestones, positive multiples of --eval-every ({args.eval_every}), got "
+                         f"{bad_final}")
     if not args.table.isidentifier():
         raise ValueError(f"--table names the results files (<table>.csv): use letters, digits and _, got {args.table!r}")
     budgets = parse_budgets(args.env_steps, args.budget, methods, known)
@@ -281,7 +288,8 @@ def sweep(args: argparse.Namespace) -> int:
     tasks = [{"method": m, "seed": s, "budget": 0 if m == "oracle" else budgets[m], "eval_every": args.eval_every,
               "eval_episodes": args.eval_episodes, "config": config, "csv": str(out / f"{args.table}.csv"),
               "run_dir": str(run_dir(cache, args.table, m, s)), "dataset": str(dataset_path) if uses_data[m] else "",
-              "library": libraries.get(m), "deadline": deadline, "final_episodes": args.final_episodes}
+              "library": libraries.get(m), "deadline": deadline, "final_episodes": args.final_episodes,
+              "final_at": final_at}
              for s in seeds for m in methods]
     failures = 0
     if args.jobs <= 1:
