@@ -302,6 +302,7 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
                   f"{extra['bc']['mean_mse']:.4f} in {extra['bc']['seconds']:.0f} s", flush=True)
     deadline = float(task.get("deadline") or 0.0)
     last_chunk_s = 0.0
+    finals = final_milestones(task, points) if int(task.get("final_episodes") or 0) > 0 else []
     for point in points:
         if point > max(todo):
             break
@@ -316,10 +317,11 @@ def _run_milestones(task: dict[str, Any], method: str, seed: int, config: dict[s
             model.learn(point - model.num_timesteps, reset_num_timesteps=False)
             last_chunk_s = time.perf_counter() - start
             state["train_wall_s"] += last_chunk_s
-        finals = final_milestones(task, points) if int(task.get("final_episodes") or 0) > 0 else []
         if point != state["milestone"]:
             state = save_checkpoint(run_dir, model, state, point, keep=finals)
-            if point in finals[:-1]:  # an earlier milestone's final evaluation now, not only once the run ends
+            if point in finals[:-1] and not finished_final(final_path(csv_path), method, seed, point,
+                                                            int(task["final_episodes"])):
+                # an earlier milestone's final evaluation now, not only once the run ends
                 print(_final_evaluation(task, method, seed, config, csv_path, run_dir, point, tag, identity), flush=True)
         if point in todo:
             start = time.perf_counter()
