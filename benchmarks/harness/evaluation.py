@@ -244,10 +244,12 @@ def _final_evaluation(task: dict[str, Any], method: str, seed: int, config: dict
     episodes = int(task["final_episodes"])
     state = _checked_state(run_dir, identity, tag) or {}
     model_path = run_dir / f"model_{milestone}.zip"
-    if state.get("milestone", -1) < milestone or not model_path.exists():
-        return (f"{tag} no final evaluation at {milestone} env steps: its checkpoint is at "
-                f"{state.get('milestone', 'no')} env steps" + ("" if state.get("milestone", -1) < milestone else
-                                                                 " and no model was kept there (--final-at)"))
+    missing = (f"{tag} no final evaluation at {milestone} env steps: its checkpoint is at "
+               f"{state.get('milestone', 'no')} env steps")
+    if state.get("milestone", -1) < milestone:
+        return missing
+    if not model_path.exists():
+        return missing + " and no model was kept there (--final-at)"
     env = _run_env(task, config, method, FINAL_SEED_OFFSET + seed)
     try:
         model = _algo_class(builtin(config, method)).load(model_path, env=env, device="cpu")

@@ -252,7 +252,7 @@ def sweep(args: argparse.Namespace) -> int:
         raise ValueError("--eval-every and --eval-episodes must be positive")
     if args.final_episodes < 0:
         raise ValueError(f"--final-episodes takes 0 (no final evaluation) or a number of episodes, got {args.final_episodes}")
-    final_at = [int(m) for m in str(getattr(args, "final_at", "") or "").split(",") if m.strip()]
+    final_at = [int(m) for m in args.final_at.split(",") if m.strip()]
     if final_at and args.final_episodes <= 0:
         raise ValueError("--final-at needs --final-episodes N (the episodes of those final evaluations)")
     bad_final = [m for m in final_at if m <= 0 or m % args.eval_every]
