@@ -1,0 +1,45 @@
+"""A library folder with the weights of one pretraining checkpoint instead of the picked epoch's (section 13).
+
+    python checkpoint_library.py --run CACHE/library_extract_cl_<L> --epoch 392 --out DIR
+
+Everything but the weights (skills, priors' inputs, clustering, stop rule) is the run's ``final_library``; the
+weights are ``checkpoints/epoch_<E>.pt``'s (the run keeps its last two checkpoints), the moving average where the
+run kept one. What for: replaying a later epoch beside the picked one says whether the pick is worth its cost.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch as th
+
+from sb3_extract.library import SkillLibrary
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", type=Path, required=True, help="a library run folder (final_library, checkpoints/)")
+    parser.add_argument("--epoch", type=int, required=True, help="the checkpoint's epoch")
+    parser.add_argument("--out", type=Path, required=True, help="the library folder to write")
+    args = parser.parse_args()
+    checkpoint_path = args.run / "checkpoints" / f"epoch_{args.epoch:05d}.pt"
+    if not checkpoint_path.is_file():
+        kept = sorted(p.name for p in (args.run / "checkpoints").glob("epoch_*.pt"))
+        raise SystemExit(f"no checkpoint {checkpoint_path}; the run keeps {kept or 'none'}")
+    checkpoint = th.load(checkpoint_path, weights_only=True, map_location="cpu")
+    library = SkillLibrary.load(args.run / "final_library", device="cpu")
+    weights = checkpoint["model"]
+    if checkpoint.get("ema"):  # an AveragedModel's state: the module's keys under "module."
+        weights = {k.removeprefix("module."): v for k, v in checkpoint["ema"].items() if k.startswith("module.")}
+    library.model.load_state_dict(weights)
+    # the metadata says where the weights came from, not the picked epoch's figures
+    library.stats.setdefault("pretrain", {}).update(
+        best_metric=None, best_epoch=None, best_value=None,
+        weights_from={"checkpoint": checkpoint_path.name, "epoch": checkpoint["epoch"], "step": checkpoint["step"]})
+    library.save(args.out)
+    print(f"LIBRARY {args.out} (epoch {checkpoint['epoch']}, step {checkpoint['step']})")
+
+
+if __name__ == "__main__":
+    main()
