@@ -1,6 +1,8 @@
-"""A library folder with the weights of one pretraining checkpoint instead of the picked epoch's (section 13).
+"""A library folder with the weights of one pretraining checkpoint, or the average of several, instead of the picked
+epoch's (section 13).
 
     python checkpoint_library.py --run CACHE/library_extract_cl_<L> --epoch 392 --out DIR
+    python checkpoint_library.py --run CACHE/library_extract_cl_<L> --epoch 375 --epoch 392 --out DIR   # averaged
 
 Everything but the weights (skills, priors' inputs, clustering, stop rule) is the run's ``final_library``; the
 weights are ``checkpoints/epoch_<E>.pt``'s (the run keeps its last two checkpoints), the moving average where the
@@ -20,25 +22,30 @@ from sb3_extract.library import SkillLibrary
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", type=Path, required=True, help="a library run folder (final_library, checkpoints/)")
-    parser.add_argument("--epoch", type=int, required=True, help="the checkpoint's epoch")
+    parser.add_argument("--epoch", type=int, action="append", required=True,
+                        help="a checkpoint's epoch (repeat it: the weights are averaged)")
     parser.add_argument("--out", type=Path, required=True, help="the library folder to write")
     args = parser.parse_args()
-    checkpoint_path = args.run / "checkpoints" / f"epoch_{args.epoch:05d}.pt"
-    if not checkpoint_path.is_file():
-        kept = sorted(p.name for p in (args.run / "checkpoints").glob("epoch_*.pt"))
-        raise SystemExit(f"no checkpoint {checkpoint_path}; the run keeps {kept or 'none'}")
-    checkpoint = th.load(checkpoint_path, weights_only=True, map_location="cpu")
     library = SkillLibrary.load(args.run / "final_library", device="cpu")
-    weights = checkpoint["model"]
-    if checkpoint.get("ema"):  # an AveragedModel's state: the module's keys under "module."
-        weights = {k.removeprefix("module."): v for k, v in checkpoint["ema"].items() if k.startswith("module.")}
-    library.model.load_state_dict(weights)
+    states, sources = [], []
+    for epoch in args.epoch:
+        path = args.run / "checkpoints" / f"epoch_{epoch:05d}.pt"
+        if not path.is_file():
+            kept = sorted(p.name for p in (args.run / "checkpoints").glob("epoch_*.pt"))
+            raise SystemExit(f"no checkpoint {path}; the run keeps {kept or 'none'}")
+        checkpoint = th.load(path, weights_only=True, map_location="cpu")
+        weights = checkpoint["model"]
+        if checkpoint.get("ema"):  # an AveragedModel's state: the module's keys under "module."
+            weights = {k.removeprefix("module."): v for k, v in checkpoint["ema"].items() if k.startswith("module.")}
+        states.append(weights)
+        sources.append({"checkpoint": path.name, "epoch": checkpoint["epoch"], "step": checkpoint["step"]})
+    library.model.load_state_dict({key: sum(state[key].double() for state in states).div(len(states)).to(value.dtype)
+                                   for key, value in states[0].items()})
     # the metadata says where the weights came from, not the picked epoch's figures
-    library.stats.setdefault("pretrain", {}).update(
-        best_metric=None, best_epoch=None, best_value=None,
-        weights_from={"checkpoint": checkpoint_path.name, "epoch": checkpoint["epoch"], "step": checkpoint["step"]})
+    library.stats.setdefault("pretrain", {}).update(best_metric=None, best_epoch=None, best_value=None,
+                                                    weights_from=sources)
     library.save(args.out)
-    print(f"LIBRARY {args.out} (epoch {checkpoint['epoch']}, step {checkpoint['step']})")
+    print(f"LIBRARY {args.out} (weights of {', '.join(str(source['epoch']) for source in sources)})")
 
 
 if __name__ == "__main__":
