@@ -34,10 +34,12 @@ def main() -> None:
             kept = sorted(p.name for p in (args.run / "checkpoints").glob("epoch_*.pt"))
             raise SystemExit(f"no checkpoint {path}; the run keeps {kept or 'none'}")
         checkpoint = th.load(path, weights_only=True, map_location="cpu")
-        weights = checkpoint["model"]
-        if checkpoint.get("ema"):  # an AveragedModel's state: the module's keys under "module."
-            weights = {k.removeprefix("module."): v for k, v in checkpoint["ema"].items() if k.startswith("module.")}
-        states.append(weights)
+        if checkpoint.get("ema"):  # the run's weight average (ema_decay), read back as training does
+            average = th.optim.swa_utils.AveragedModel(library.model)
+            average.load_state_dict(checkpoint["ema"])
+            states.append({key: value.clone() for key, value in average.module.state_dict().items()})
+        else:
+            states.append(checkpoint["model"])
         sources.append({"checkpoint": path.name, "epoch": checkpoint["epoch"], "step": checkpoint["step"]})
     library.model.load_state_dict({key: sum(state[key].double() for state in states).div(len(states)).to(value.dtype)
                                    for key, value in states[0].items()})
