@@ -20,6 +20,7 @@ import json
 import sys
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,8 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
 from skill_replay import _play, _runs, _segments_by_episode, encode_windows, episode_seeds, skill_plan  # noqa: E402
 
 
-def white_error(library, actions: np.ndarray, segments, plan: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def white_error(library: Any, actions: np.ndarray, segments: list[Any], plan: np.ndarray,
+                rng: np.random.Generator) -> np.ndarray:
     """White Gaussian noise with the root mean square of ``plan - actions`` per window and action dimension."""
     windows, _ = encode_windows(library, actions, segments)
     noise = np.zeros_like(actions)
@@ -90,6 +92,9 @@ def main() -> None:
         actions = np.asarray(episode.actions, dtype=np.float32)
         segments = sorted(by_episode[index], key=lambda s: s.start)
         plan, _ = skill_plan(library, actions, segments)
+        if len(plan) != len(actions):  # the mix needs one planned action per recorded one
+            raise SystemExit(f"episode {index}: the extraction's segments cover {len(plan)} of its {len(actions)} "
+                             "steps; pass an extraction made with short_segment_rule 'keep'")
         errors = {"decoder": plan - actions}
         if args.white:
             errors["white"] = white_error(library, actions, segments, plan, rng)
