@@ -340,6 +340,35 @@ def _segments_by_episode(extraction_path: str) -> dict[int, list[Any]]:
     return by_episode
 
 
+class SubtaskEnvs:
+    """One single-subtask kitchen per subtask, reused across replays (building a kitchen costs far more than a reset):
+    ``start`` resets one to a recorded simulator state, ``run`` plays a plan from there and says whether the subtask
+    is done."""
+
+    def __init__(self, robot_noise: float) -> None:
+        self.robot_noise = robot_noise
+        self.envs: dict[str, Any] = {}
+
+    def start(self, name: str, state: np.ndarray, seed: int) -> tuple[Any, np.ndarray]:
+        from sb3_extract.envs.kitchen import KitchenTaskEnv
+
+        if name not in self.envs:
+            self.envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=self.robot_noise)
+        self.envs[name].reset(seed=seed)
+        return self.envs[name], self.envs[name].set_sim_state(state)
+
+    def run(self, name: str, state: np.ndarray, plan: Any, seed: int) -> bool:
+        from sb3_extract.envs.kitchen import subtask_done
+
+        env, obs = self.start(name, state, seed)
+        _play(env, obs, plan)
+        return bool(subtask_done(env.data.qpos, name))
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+
+
 def subtask_attempts(library: Any, dataset: Any, by_episode: dict[int, list[Any]], indices: Sequence[int],
                      robot_noise: float, z_source: str = "encoder", priors: bool = True,
                      raw_results: dict[tuple[int, int], bool] | None = None) -> list[dict[str, Any]]:
@@ -347,24 +376,13 @@ def subtask_attempts(library: Any, dataset: Any, by_episode: dict[int, list[Any]
     one dict per subtask attempt with the episode, the subtask, the subtasks done before it and the results ``raw``,
     ``skills`` (and ``priors`` with ``priors=True``). ``raw_results`` keeps the raw replays' results by
     ``(episode, start)`` between calls (they do not depend on the library)."""
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
 
     seeds = episode_seeds(dataset)
     raw_results = {} if raw_results is None else raw_results
     attempts: list[dict[str, Any]] = []
-    envs: dict[str, Any] = {}  # one env per subtask, reused: building a kitchen costs far more than a reset
-
-    def start(name: str, state: np.ndarray, seed: int) -> tuple[Any, np.ndarray]:
-        if name not in envs:
-            envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=robot_noise)
-        envs[name].reset(seed=seed)
-        return envs[name], envs[name].set_sim_state(state)
-
-    def run(name: str, state: np.ndarray, plan: Any, seed: int) -> bool:
-        env, obs = start(name, state, seed)
-        _play(env, obs, plan)
-        return bool(subtask_done(env.data.qpos, name))
-
+    envs = SubtaskEnvs(robot_noise)
+    start, run = envs.start, envs.run
     try:
         for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=list(indices)), strict=True):
             actions = np.asarray(episode.actions, dtype=np.float32)
@@ -392,8 +410,7 @@ def subtask_attempts(library: Any, dataset: Any, by_episode: dict[int, list[Any]
                         library, end - begin + library.max_skill_len, action_before(begin, actions, None)), seed)
                 attempts.append(attempt)
     finally:
-        for env in envs.values():
-            env.close()
+        envs.close()
     return attempts
 
 

@@ -29,7 +29,7 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
-from skill_replay import _play, _runs, _segments_by_episode, encode_windows, episode_seeds, skill_plan  # noqa: E402
+from skill_replay import SubtaskEnvs, _runs, _segments_by_episode, encode_windows, episode_seeds, skill_plan  # noqa: E402
 
 
 def white_error(library: Any, actions: np.ndarray, segments: list[Any], plan: np.ndarray,
@@ -58,7 +58,7 @@ def main() -> None:
 
     import torch as th
 
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, KitchenTaskEnv, subtask_done
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
     from sb3_extract.library import SkillLibrary
 
@@ -72,18 +72,8 @@ def main() -> None:
     by_episode = _segments_by_episode(args.extraction)
     seeds = episode_seeds(dataset)
     rng = np.random.default_rng(args.seed)
-    envs: dict[str, KitchenTaskEnv] = {}
-
-    def start(name: str, state: np.ndarray, seed: int) -> tuple[KitchenTaskEnv, np.ndarray]:
-        if name not in envs:  # one env per subtask, reused: building a kitchen costs far more than a reset
-            envs[name] = KitchenTaskEnv(tasks=[name], max_episode_steps=None, robot_noise_ratio=args.robot_noise)
-        envs[name].reset(seed=seed)
-        return envs[name], envs[name].set_sim_state(state)
-
-    def run(name: str, state: np.ndarray, plan: np.ndarray, seed: int) -> bool:
-        env, obs = start(name, state, seed)
-        _play(env, obs, plan)
-        return bool(subtask_done(env.data.qpos, name))
+    envs = SubtaskEnvs(args.robot_noise)
+    start, run = envs.start, envs.run
 
     modes = ["decoder", "white"] if args.white else ["decoder"]
     attempts = []
@@ -113,8 +103,7 @@ def main() -> None:
                     attempt[f"{mode} {s:g}"] = run(name, states[begin], mixed, seed)
             attempts.append(attempt)
             print(json.dumps(attempt), flush=True)
-    for env in envs.values():
-        env.close()
+    envs.close()
 
     keys = [f"{mode} {s:g}" for mode in modes for s in scales]
     tally: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
