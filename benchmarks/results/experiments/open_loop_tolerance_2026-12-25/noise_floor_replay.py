@@ -1,0 +1,173 @@
+"""How much of an open-loop library's action error is the expert's own noise, which no open-loop plan can predict?
+
+The scripted expert adds Gaussian action noise (``action_noise``, 0.03 by default, x 0.2 in its precise phases) and
+the data records the noisy actions. A decoder that reproduced the expert's noiseless commands exactly would still err
+by that noise against the recorded actions. This script regenerates a dataset's first episodes with the same
+generator settings, the expert patched to keep each command before its noise (the episodes are bit-identical to the
+recorded ones: checked), and then:
+
+- splits the library's error: ``|a_hat - a|`` (against the recorded actions, what ``skill_replay.py`` reports),
+  ``|a - a_clean|`` (the noise itself: the floor of the first), ``|a_hat - a_clean|``;
+- replays each subtask's stretch from its recorded start (as ``skill_replay.py --per-subtask``) with the recorded
+  actions (``raw``), the noiseless commands (``clean``: a perfect open-loop decoder of the expert's intent), and
+  the library's plan (``decoder``)::
+
+    python noise_floor_replay.py --library LIB --dataset DATASET --extraction EXTRACTION --episodes 20 \
+        --short-retreats 0.5 --held-handovers kettle=0.25 [--json out.json]
+
+The generator settings must be the dataset's (``configs/kitchen_kettle_held.yaml``: the two above); a mismatch is
+refused, as the regenerated noisy actions would differ from the recorded ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[4]
+for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without an install; skill_replay.py there
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
+
+from skill_replay import SubtaskEnvs, _runs, _segments_by_episode, episode_seeds, skill_plan  # noqa: E402
+
+
+def clean_commands(index: int, seed: int, order: tuple[str, ...], settings: dict[str, Any],
+                   recorded: np.ndarray) -> np.ndarray:
+    """The expert's actions without its noise, for the draw of episode ``index`` whose actions are ``recorded``.
+
+    The expert smooths its commands (``a_t = (1 - beta) c_t + beta a_{t-1}``) after adding the noise to ``c_t``; the
+    clean actions run the same smoothing over the noiseless commands, ``a~_t = (1 - beta) c~_t + beta a~_{t-1}``,
+    where ``c~_t`` is what the expert commanded at the recorded state ``s_t`` before its noise.
+    """
+    from sb3_extract.envs import kitchen_data
+    from sb3_extract.envs.experts.expert import KitchenExpert
+
+    noisy_of, act_of = KitchenExpert._noisy, KitchenExpert._act
+    log: list[np.ndarray] = []
+    shadow: dict[int, Any] = {}
+
+    def keep_command(self: Any, action: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        self._clean_command = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return noisy_of(self, action, scale)
+
+    def act_twice(self: Any) -> np.ndarray:
+        self._clean_command = None
+        noisy = act_of(self)  # the noisy command; _smooth() runs next with the recorded last action
+        command = noisy if self._clean_command is None else self._clean_command  # a step without noise: the same
+        recorded_last = self._last_action
+        self._last_action = shadow.get(id(self))  # the clean chain's own last action, for the same smoothing
+        log.append(np.asarray(self._smooth(command), dtype=np.float64))
+        shadow[id(self)] = log[-1]
+        self._last_action = recorded_last
+        return noisy
+
+    KitchenExpert._noisy, KitchenExpert._act = keep_command, act_twice  # type: ignore[method-assign]
+    try:
+        for draw in range(kitchen_data.MAX_DRAWS):
+            log.clear()
+            shadow.clear()
+            episode = kitchen_data.generate_episode(index, seed, order, **settings, draw=draw)
+            actions = episode["actions"]
+            if actions.shape == recorded.shape and np.array_equal(actions.astype(np.float32), recorded):
+                clean = np.asarray(log[: len(actions)], dtype=np.float32)
+                # one clean action per executed one, within a few noise deviations of it
+                if len(clean) < len(actions) or np.abs(actions - clean).max() > 6 * settings["action_noise"]:
+                    raise SystemExit(f"episode {index}: the expert's clean actions do not line up with its actions")
+                return clean
+    finally:
+        KitchenExpert._noisy, KitchenExpert._act = noisy_of, act_of  # type: ignore[method-assign]
+    raise SystemExit(f"episode {index}: no draw reproduces the recorded actions; are the generator settings the "
+                     "dataset's (--short-retreats, --held-handovers, --action-noise)?")
+
+
+def _rates(text: str) -> float | dict[str, float]:
+    if "=" not in text:
+        return float(text)
+    return {name: float(value) for name, value in (item.split("=") for item in text.split(","))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--library", required=True, help="an open-loop skill library folder")
+    parser.add_argument("--dataset", required=True, help="kitchen Minari dataset folder (scripted)")
+    parser.add_argument("--extraction", required=True, help="extraction folder of that dataset")
+    parser.add_argument("--episodes", type=int, default=20, help="first episodes to regenerate and replay")
+    parser.add_argument("--seed", type=int, default=0, help="the dataset's seed")
+    parser.add_argument("--action-noise", type=float, default=0.03)
+    parser.add_argument("--short-retreats", type=_rates, default=0.0)
+    parser.add_argument("--held-handovers", type=_rates, default=0.0)
+    parser.add_argument("--max-steps", type=int, default=450)
+    parser.add_argument("--robot-noise", type=float, default=0.01, help="the kitchen's robot_noise_ratio")
+    parser.add_argument("--json", default=None, help="also write the results here")
+    args = parser.parse_args()
+
+    import torch as th
+
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
+    from sb3_extract.envs.kitchen_data import DATASET_ORDERS, load_kitchen_dataset
+    from sb3_extract.library import SkillLibrary
+
+    th.set_num_threads(1)
+    library = SkillLibrary.load(args.library)
+    if library.closed_loop:
+        raise SystemExit(f"{args.library} is a closed-loop library; pass an open-loop one")
+    settings = dict(max_steps=args.max_steps, action_noise=args.action_noise, variation=1.0, keep_failures=False,
+                    retreat_turn=0.0, short_retreats=args.short_retreats, held_handovers=args.held_handovers,
+                    finish_last_plan=False)
+    dataset = load_kitchen_dataset(args.dataset)
+    by_episode = _segments_by_episode(args.extraction)
+    seeds = episode_seeds(dataset)
+    envs = SubtaskEnvs(args.robot_noise)
+
+    attempts, errors = [], defaultdict(list)
+    indices = list(range(min(args.episodes, dataset.total_episodes)))
+    for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=indices), strict=True):
+        actions = np.asarray(episode.actions, dtype=np.float32)
+        clean = clean_commands(index, args.seed, tuple(DATASET_ORDERS[index % len(DATASET_ORDERS)]), settings,
+                               actions)
+        plan, _ = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
+        states = np.asarray(episode.infos["sim_state"])
+        for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
+            name = ALL_SUBTASKS[label]
+            if subtask_done(envs.start(name, states[begin], 0)[0].data.qpos, name):
+                continue  # already done where the expert started it (as skill_replay.py skips it)
+            seed = seeds[index] + begin
+            stretch = slice(begin, end)
+            attempt = {"episode": index, "subtask": name,
+                       **{mode: envs.run(name, states[begin], plan_, seed)
+                          for mode, plan_ in (("raw", actions[stretch]), ("clean", clean[stretch]),
+                                              ("decoder", plan[stretch]))}}
+            for key, diff in (("decoder vs recorded", plan - actions), ("noise", actions - clean),
+                              ("decoder vs clean", plan - clean)):
+                errors[key].append(np.abs(diff[stretch]))
+            attempts.append(attempt)
+            print(json.dumps(attempt), flush=True)
+    envs.close()
+
+    error = {key: float(np.concatenate(parts).mean()) for key, parts in errors.items()}
+    tally: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for attempt in attempts:
+        for name in (attempt["subtask"], "all"):
+            tally[name]["attempts"] += 1
+            for mode in ("raw", "clean", "decoder"):
+                tally[name][mode] += attempt[mode]
+    print(f"{'subtask':<15} {'attempts':>8} {'raw':>5} {'clean':>6} {'decoder':>8}")
+    for name, t in sorted(tally.items(), key=lambda kv: kv[0] == "all"):
+        print(f"{name:<15} {t['attempts']:>8} {t['raw']:>5} {t['clean']:>6} {t['decoder']:>8}")
+    raw = max(tally["all"]["raw"], 1)
+    print(f"share of raw: clean {tally['all']['clean'] / raw:.0%}, decoder {tally['all']['decoder'] / raw:.0%}")
+    print("mean |error| per action dim along the stretches: " + ", ".join(f"{k} {v:.4f}" for k, v in error.items()))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"library": args.library, "episodes": len(indices), "error": error,
+                                               "tally": tally, "attempts": attempts}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
