@@ -10,7 +10,9 @@ recorded ones: checked), and then:
   ``|a - a_clean|`` (the noise itself: the floor of the first), ``|a_hat - a_clean|``;
 - replays each subtask's stretch from its recorded start (as ``skill_replay.py --per-subtask``) with the recorded
   actions (``raw``), the noiseless commands (``clean``: a perfect open-loop decoder of the expert's intent), and
-  the library's plan (``decoder``)::
+  the library's plan (``decoder``), and two controls with the expert's noise no longer the one its later commands
+  answered: ``mirrored`` (``a_clean - n``) and ``shuffled`` (``a_clean`` plus the stretch's noise in shuffled time
+  order)::
 
     python noise_floor_replay.py --library LIB --dataset DATASET --extraction EXTRACTION --episodes 20 \
         --short-retreats 0.5 --held-handovers kettle=0.25 [--json out.json]
@@ -36,6 +38,8 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
         sys.path.insert(0, str(_path))
 
 from skill_replay import SubtaskEnvs, _runs, _segments_by_episode, episode_seeds, skill_plan  # noqa: E402
+
+MODES = ("raw", "clean", "mirrored", "shuffled", "decoder")
 
 
 def clean_commands(index: int, seed: int, order: tuple[str, ...], settings: dict[str, Any],
@@ -125,8 +129,9 @@ def main() -> None:
     by_episode = _segments_by_episode(args.extraction)
     seeds = episode_seeds(dataset)
     envs = SubtaskEnvs(args.robot_noise)
+    rng = np.random.default_rng(0)  # the shuffles: fixed, so a rerun replays the same
 
-    attempts, errors = [], defaultdict(list)
+    attempts, errors, drifts = [], defaultdict(list), defaultdict(list)
     indices = list(range(min(args.episodes, dataset.total_episodes)))
     for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=indices), strict=True):
         actions = np.asarray(episode.actions, dtype=np.float32)
@@ -140,33 +145,40 @@ def main() -> None:
                 continue  # already done where the expert started it (as skill_replay.py skips it)
             seed = seeds[index] + begin
             stretch = slice(begin, end)
+            noise = actions[stretch] - clean[stretch]
+            plans = {"raw": actions[stretch], "clean": clean[stretch], "decoder": plan[stretch],
+                     # the same noise, no longer the one the expert's later commands answered
+                     "mirrored": np.clip(clean[stretch] - noise, -1.0, 1.0),
+                     "shuffled": np.clip(clean[stretch] + noise[rng.permutation(len(noise))], -1.0, 1.0)}
             attempt = {"episode": index, "subtask": name,
-                       **{mode: envs.run(name, states[begin], plan_, seed)
-                          for mode, plan_ in (("raw", actions[stretch]), ("clean", clean[stretch]),
-                                              ("decoder", plan[stretch]))}}
+                       **{mode: envs.run(name, states[begin], plan_, seed) for mode, plan_ in plans.items()}}
             for key, diff in (("decoder vs recorded", plan - actions), ("noise", actions - clean),
                               ("decoder vs clean", plan - clean)):
                 errors[key].append(np.abs(diff[stretch]))
+                # the drift a joint-velocity command integrates: |sum of the error| per 30 steps and dimension
+                drifts[key].extend(np.abs(diff[t : min(t + 30, end)].sum(0)).mean() for t in range(begin, end, 30))
             attempts.append(attempt)
             print(json.dumps(attempt), flush=True)
     envs.close()
 
     error = {key: float(np.concatenate(parts).mean()) for key, parts in errors.items()}
+    drift = {key: float(np.mean(parts)) for key, parts in drifts.items()}
     tally: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     for attempt in attempts:
         for name in (attempt["subtask"], "all"):
             tally[name]["attempts"] += 1
-            for mode in ("raw", "clean", "decoder"):
+            for mode in MODES:
                 tally[name][mode] += attempt[mode]
-    print(f"{'subtask':<15} {'attempts':>8} {'raw':>5} {'clean':>6} {'decoder':>8}")
+    print(f"{'subtask':<15} {'attempts':>8} " + " ".join(f"{mode:>8}" for mode in MODES))
     for name, t in sorted(tally.items(), key=lambda kv: kv[0] == "all"):
-        print(f"{name:<15} {t['attempts']:>8} {t['raw']:>5} {t['clean']:>6} {t['decoder']:>8}")
+        print(f"{name:<15} {t['attempts']:>8} " + " ".join(f"{t[mode]:>8}" for mode in MODES))
     raw = max(tally["all"]["raw"], 1)
-    print(f"share of raw: clean {tally['all']['clean'] / raw:.0%}, decoder {tally['all']['decoder'] / raw:.0%}")
+    print("share of raw: " + ", ".join(f"{mode} {tally['all'][mode] / raw:.0%}" for mode in MODES[1:]))
     print("mean |error| per action dim along the stretches: " + ", ".join(f"{k} {v:.4f}" for k, v in error.items()))
+    print("drift (|sum of the error| per 30 steps and dim): " + ", ".join(f"{k} {v:.3f}" for k, v in drift.items()))
     if args.json:
         Path(args.json).write_text(json.dumps({"library": args.library, "episodes": len(indices), "error": error,
-                                               "tally": tally, "attempts": attempts}, indent=1))
+                                               "drift": drift, "tally": tally, "attempts": attempts}, indent=1))
 
 
 if __name__ == "__main__":
