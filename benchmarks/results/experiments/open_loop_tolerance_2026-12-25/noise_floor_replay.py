@@ -39,6 +39,8 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
 
 from skill_replay import SubtaskEnvs, _runs, _segments_by_episode, episode_seeds, skill_plan  # noqa: E402
 
+from sb3_extract.envs.kitchen_data import parse_rate  # noqa: E402
+
 MODES = ("raw", "clean", "mirrored", "shuffled", "decoder")
 
 
@@ -91,12 +93,6 @@ def clean_commands(index: int, seed: int, order: tuple[str, ...], settings: dict
                      "dataset's (--short-retreats, --held-handovers, --action-noise)?")
 
 
-def _rates(text: str) -> float | dict[str, float]:
-    if "=" not in text:
-        return float(text)
-    return {name: float(value) for name, value in (item.split("=") for item in text.split(","))}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--library", required=True, help="an open-loop skill library folder")
@@ -105,8 +101,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20, help="first episodes to regenerate and replay")
     parser.add_argument("--seed", type=int, default=0, help="the dataset's seed")
     parser.add_argument("--action-noise", type=float, default=0.03)
-    parser.add_argument("--short-retreats", type=_rates, default=0.0)
-    parser.add_argument("--held-handovers", type=_rates, default=0.0)
+    parser.add_argument("--short-retreats", type=parse_rate, default=0.0, help="e.g. 0.5, or per subtask 'kettle=0.25'")
+    parser.add_argument("--held-handovers", type=parse_rate, default=0.0, help="as --short-retreats")
     parser.add_argument("--max-steps", type=int, default=450)
     parser.add_argument("--robot-noise", type=float, default=0.01, help="the kitchen's robot_noise_ratio")
     parser.add_argument("--json", default=None, help="also write the results here")
