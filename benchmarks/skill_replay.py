@@ -41,7 +41,7 @@ import json
 import os
 import sys
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -369,6 +369,22 @@ class SubtaskEnvs:
             env.close()
 
 
+def subtask_stretches(envs: SubtaskEnvs, episode: Any) -> Iterator[tuple[str, int, int, list[str]]]:
+    """The stretches of a recorded episode that a per-subtask replay attempts: ``(subtask, begin, end, done_before)``
+    for each run of the episode's subtask labels, ``done_before`` the subtasks of the runs before it; a subtask that
+    is already done at the recorded state where the expert started it is skipped (there is nothing to replay)."""
+    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
+
+    states = np.asarray(episode.infos["sim_state"])
+    done_before: list[str] = []
+    for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(episode.actions)]):
+        name = ALL_SUBTASKS[label]
+        after = list(done_before)
+        done_before.append(name)
+        if not subtask_done(envs.start(name, states[begin], 0)[0].data.qpos, name):
+            yield name, begin, end, after
+
+
 def subtask_attempts(library: Any, dataset: Any, by_episode: dict[int, list[Any]], indices: Sequence[int],
                      robot_noise: float, z_source: str = "encoder", priors: bool = True,
                      raw_results: dict[tuple[int, int], bool] | None = None) -> list[dict[str, Any]]:
@@ -376,13 +392,11 @@ def subtask_attempts(library: Any, dataset: Any, by_episode: dict[int, list[Any]
     one dict per subtask attempt with the episode, the subtask, the subtasks done before it and the results ``raw``,
     ``skills`` (and ``priors`` with ``priors=True``). ``raw_results`` keeps the raw replays' results by
     ``(episode, start)`` between calls (they do not depend on the library)."""
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
-
     seeds = episode_seeds(dataset)
     raw_results = {} if raw_results is None else raw_results
     attempts: list[dict[str, Any]] = []
     envs = SubtaskEnvs(robot_noise)
-    start, run = envs.start, envs.run
+    run = envs.run
     try:
         for index, episode in zip(indices, dataset.iterate_episodes(episode_indices=list(indices)), strict=True):
             actions = np.asarray(episode.actions, dtype=np.float32)
@@ -391,13 +405,7 @@ def subtask_attempts(library: Any, dataset: Any, by_episode: dict[int, list[Any]
             observations = np.asarray(episode.observations)
             if not library.closed_loop:
                 plan, _ = skill_plan(library, actions, segments, z_source, observations)
-            done_before: list[str] = []
-            for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
-                name = ALL_SUBTASKS[label]
-                after = list(done_before)
-                done_before.append(name)
-                if subtask_done(start(name, states[begin], 0)[0].data.qpos, name):
-                    continue  # already done where the expert started it
+            for name, begin, end, after in subtask_stretches(envs, episode):
                 stretch = (ClosedLoopPlayer(library, actions, segments, begin, end, observations, z_source)
                            if library.closed_loop else plan[begin:end])
                 seed = seeds[index] + begin

@@ -29,7 +29,14 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
-from skill_replay import SubtaskEnvs, _runs, _segments_by_episode, encode_windows, episode_seeds, skill_plan  # noqa: E402
+from skill_replay import (  # noqa: E402
+    SubtaskEnvs,
+    _segments_by_episode,
+    encode_windows,
+    episode_seeds,
+    skill_plan,
+    subtask_stretches,
+)
 
 
 def white_error(library: Any, actions: np.ndarray, segments: list[Any], plan: np.ndarray,
@@ -58,7 +65,6 @@ def main() -> None:
 
     import torch as th
 
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
     from sb3_extract.library import SkillLibrary
 
@@ -73,7 +79,7 @@ def main() -> None:
     seeds = episode_seeds(dataset)
     rng = np.random.default_rng(args.seed)
     envs = SubtaskEnvs(args.robot_noise)
-    start, run = envs.start, envs.run
+    run = envs.run
 
     modes = ["decoder", "white"] if args.white else ["decoder"]
     attempts = []
@@ -89,10 +95,7 @@ def main() -> None:
         if args.white:
             errors["white"] = white_error(library, actions, segments, plan, rng)
         states = np.asarray(episode.infos["sim_state"])
-        for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
-            name = ALL_SUBTASKS[label]
-            if subtask_done(start(name, states[begin], 0)[0].data.qpos, name):
-                continue  # already done where the expert started it (as skill_replay.py skips it)
+        for name, begin, end, _ in subtask_stretches(envs, episode):
             seed = seeds[index] + begin
             raw = run(name, states[begin], actions[begin:end], seed)
             attempt = {"episode": index, "subtask": name, "raw": raw}

@@ -37,7 +37,7 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
-from skill_replay import SubtaskEnvs, _runs, _segments_by_episode, episode_seeds, skill_plan  # noqa: E402
+from skill_replay import SubtaskEnvs, _segments_by_episode, episode_seeds, skill_plan, subtask_stretches  # noqa: E402
 
 from sb3_extract.envs.kitchen_data import parse_rate  # noqa: E402
 
@@ -110,7 +110,6 @@ def main() -> None:
 
     import torch as th
 
-    from sb3_extract.envs.kitchen import ALL_SUBTASKS, subtask_done
     from sb3_extract.envs.kitchen_data import DATASET_ORDERS, load_kitchen_dataset
     from sb3_extract.library import SkillLibrary
 
@@ -135,10 +134,7 @@ def main() -> None:
                                actions)
         plan, _ = skill_plan(library, actions, sorted(by_episode[index], key=lambda s: s.start))
         states = np.asarray(episode.infos["sim_state"])
-        for begin, end, label in _runs(np.asarray(episode.infos["subtask"])[: len(actions)]):
-            name = ALL_SUBTASKS[label]
-            if subtask_done(envs.start(name, states[begin], 0)[0].data.qpos, name):
-                continue  # already done where the expert started it (as skill_replay.py skips it)
+        for name, begin, end, _ in subtask_stretches(envs, episode):
             seed = seeds[index] + begin
             stretch = slice(begin, end)
             noise = actions[stretch] - clean[stretch]
