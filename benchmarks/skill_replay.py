@@ -81,6 +81,19 @@ def encode_windows(library: Any, actions: np.ndarray, segments: list[Any], z_sou
     return windows, z.numpy()
 
 
+def load_open_loop_library(path: str) -> Any:
+    """The skill library at ``path``, refused with a ``SystemExit`` naming the problem if it is closed loop: an
+    open-loop plan is a fixed action sequence, which a replay can compare with or mix into the recorded one before
+    running it; a closed-loop library's actions depend on the states it meets."""
+    from sb3_extract.library import SkillLibrary
+
+    library = SkillLibrary.load(path)
+    if library.closed_loop:
+        raise SystemExit(f"{path} is a closed-loop library: its actions depend on the states it meets, so they cannot "
+                         "be planned before the replay; pass an open-loop library")
+    return library
+
+
 def _window_stats(executed: np.ndarray, recorded: np.ndarray, predicted_length: int) -> dict[str, float]:
     error = executed - recorded
     return {"abs_error": float(np.abs(error).mean()), "drift": float(np.abs(error.sum(0)).mean()),

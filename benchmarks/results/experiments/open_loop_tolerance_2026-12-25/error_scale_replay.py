@@ -34,6 +34,7 @@ from skill_replay import (  # noqa: E402
     _segments_by_episode,
     encode_windows,
     episode_seeds,
+    load_open_loop_library,
     skill_plan,
     subtask_stretches,
 )
@@ -66,13 +67,9 @@ def main() -> None:
     import torch as th
 
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
-    from sb3_extract.library import SkillLibrary
 
     th.set_num_threads(1)
-    library = SkillLibrary.load(args.library)
-    if library.closed_loop:
-        raise SystemExit(f"{args.library} is a closed-loop library: its actions depend on the states it meets, so "
-                         "they cannot be mixed with the recorded ones before the replay; pass an open-loop library")
+    library = load_open_loop_library(args.library)
     scales = [float(s) for s in args.scales.split(",")]
     dataset = load_kitchen_dataset(args.dataset)
     by_episode = _segments_by_episode(args.extraction)

@@ -37,7 +37,14 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
-from skill_replay import SubtaskEnvs, _segments_by_episode, episode_seeds, skill_plan, subtask_stretches  # noqa: E402
+from skill_replay import (  # noqa: E402
+    SubtaskEnvs,
+    _segments_by_episode,
+    episode_seeds,
+    load_open_loop_library,
+    skill_plan,
+    subtask_stretches,
+)
 
 from sb3_extract.envs.kitchen_data import parse_rate  # noqa: E402
 
@@ -111,12 +118,9 @@ def main() -> None:
     import torch as th
 
     from sb3_extract.envs.kitchen_data import DATASET_ORDERS, load_kitchen_dataset
-    from sb3_extract.library import SkillLibrary
 
     th.set_num_threads(1)
-    library = SkillLibrary.load(args.library)
-    if library.closed_loop:
-        raise SystemExit(f"{args.library} is a closed-loop library; pass an open-loop one")
+    library = load_open_loop_library(args.library)
     settings = dict(max_steps=args.max_steps, action_noise=args.action_noise, variation=1.0, keep_failures=False,
                     retreat_turn=0.0, short_retreats=args.short_retreats, held_handovers=args.held_handovers,
                     finish_last_plan=False)

@@ -26,7 +26,7 @@ for _path in (REPO, REPO / "benchmarks"):  # the package from a checkout without
     if str(_path) not in sys.path:
         sys.path.insert(0, str(_path))
 
-from skill_replay import _segments_by_episode, skill_plan  # noqa: E402
+from skill_replay import _segments_by_episode, load_open_loop_library, skill_plan  # noqa: E402
 
 
 def main() -> None:
@@ -41,13 +41,10 @@ def main() -> None:
     import torch as th
 
     from sb3_extract.envs.kitchen_data import load_kitchen_dataset
-    from sb3_extract.library import SkillLibrary
     from sb3_extract.offline.training import split_segments
 
     th.set_num_threads(1)
-    library = SkillLibrary.load(args.library)
-    if library.closed_loop:
-        raise SystemExit(f"{args.library} is a closed-loop library; pass an open-loop one")
+    library = load_open_loop_library(args.library)
     train_config = json.loads((Path(args.library).parent / "train_config.json").read_text())["config"]
     dataset = load_kitchen_dataset(args.dataset)
     by_episode = _segments_by_episode(args.extraction)
