@@ -337,11 +337,32 @@ def extraction_stats(episodes: list[dict[str, Any]], cluster_seeds: int = 1) -> 
         "median_segment": float(np.median(lengths)),
         "mean_segment": float(lengths.mean()),
         "frames_in_segments_over_30": float(lengths[lengths > WINDOW].sum() / max(frames, 1)),
+        **last_segment_stats(episodes, extraction.segments),
         "compressibility_by_skill": window_compressibility(groups),
         **({"median_segment_by_cluster_seed": {
             seed: float(np.median([len(s) for s in ex.segments])) for seed, ex in by_seed.items()
         }} if cluster_seeds > 1 else {}),
     }
+
+
+def last_segment_stats(episodes: list[dict[str, Any]], segments: Sequence[Any]) -> dict[str, Any]:
+    """Each episode's last segment against the others: its median length, the median of all the others, and (where
+    the episodes carry their per-frame ``subtask``) the share of last segments that run over more than one subtask.
+    On the default data the last one is where the 4th subtask's approach and work fall into one cluster with the end
+    of the 3rd."""
+    last: dict[int, Any] = {}
+    for s in segments:
+        if s.trajectory not in last or s.start > last[s.trajectory].start:
+            last[s.trajectory] = s
+    others = [len(s) for s in segments if s not in set(last.values())]
+    out: dict[str, Any] = {
+        "median_last_segment": float(np.median([len(s) for s in last.values()])) if last else float("nan"),
+        "median_segment_without_last": float(np.median(others)) if others else float("nan"),
+    }
+    if last and all(episodes[t].get("subtask") is not None for t in last):
+        spans = [len(set(episodes[t]["subtask"][s.start:s.end].tolist()) - {-1}) for t, s in last.items()]
+        out["last_segments_over_two_subtasks"] = float(np.mean([n >= 2 for n in spans]))
+    return out
 
 
 def cmd_dataset(args: argparse.Namespace) -> dict[str, Any]:

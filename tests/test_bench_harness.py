@@ -122,6 +122,24 @@ def test_kitchen_world_reports_the_median_segment_under_other_cluster_seeds():
     assert all(1 <= m <= 80 for m in by_seed.values())
 
 
+def test_kitchen_world_sets_each_episodes_last_segment_apart():
+    import numpy as np
+
+    from sb3_extract.offline.cluster import Segment
+
+    world = _load_script("kitchen_world.py")
+    # two episodes of 100 frames: subtask 0 for 60 frames, then subtask 1; the last segment of episode 0 spans both
+    subtask = np.array([0] * 60 + [1] * 40)
+    episodes = [{"subtask": subtask}, {"subtask": subtask}]
+    segments = [Segment(0, 0, 10, 0), Segment(0, 10, 50, 1), Segment(0, 50, 100, 2),
+                Segment(1, 0, 20, 0), Segment(1, 20, 80, 1), Segment(1, 80, 100, 2)]
+    stats = world.last_segment_stats(episodes, segments)
+    assert stats["median_last_segment"] == 35.0  # 50 and 20
+    assert stats["median_segment_without_last"] == 30.0  # 10, 40, 20, 60
+    assert stats["last_segments_over_two_subtasks"] == 0.5
+    assert "last_segments_over_two_subtasks" not in world.last_segment_stats([{}, {}], segments)
+
+
 def test_closed_loop_player_runs_each_window_on_the_states_it_meets():
     import numpy as np
     from gymnasium import spaces
