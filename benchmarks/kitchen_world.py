@@ -354,7 +354,8 @@ def last_segment_stats(episodes: list[dict[str, Any]], segments: Sequence[Any]) 
     for s in segments:
         if s.trajectory not in last or s.start > last[s.trajectory].start:
             last[s.trajectory] = s
-    others = [len(s) for s in segments if s not in set(last.values())]
+    last_ones = set(last.values())  # once, not per segment
+    others = [len(s) for s in segments if s not in last_ones]
     out: dict[str, Any] = {
         "median_last_segment": float(np.median([len(s) for s in last.values()])) if last else float("nan"),
         "median_segment_without_last": float(np.median(others)) if others else float("nan"),
