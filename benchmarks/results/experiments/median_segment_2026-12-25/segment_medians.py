@@ -50,18 +50,15 @@ def main() -> None:
     for minibatch, n_init in parse_fits(args.fits):
         for seed in range(args.seeds):
             extraction = extract_skills(embeddings, ClusterConfig(n_skills=8, seed=seed, minibatch=minibatch, n_init=n_init))
-            clusterer = extraction.clusterer
-            features = clusterer.features(embeddings)
-            # the fit leaves each trajectory's duplicated first row out; every row is scored here, alike for all fits
-            distances = np.stack([((features - c) ** 2).sum(axis=1) for c in clusterer.centres], axis=1)
+            fit = extraction.clusterer.fit_info  # both algorithms' inertia over the same rows (the fitted ones)
             row = {
                 "fit": f"{'minibatch' if minibatch else 'kmeans'}:{n_init}",
                 "seed": seed,
                 "segments": len(extraction.segments),
                 "median_segment": float(np.median([len(s) for s in extraction.segments])),
-                "inertia_per_row": float(distances.min(axis=1).mean()),
-                "epochs": clusterer.fit_info["n_iter"],
-                "fit_seconds": round(clusterer.fit_info["seconds"], 2),
+                "inertia_per_row": fit["inertia"] / fit["n_frames"],
+                "epochs": fit["n_iter"],
+                "fit_seconds": round(fit["seconds"], 2),
                 **kitchen_world.last_segment_stats(episodes, extraction.segments),
             }
             rows.append(row)
