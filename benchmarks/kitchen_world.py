@@ -315,18 +315,24 @@ def dataset_stats(episodes: list[dict[str, Any]], extraction: bool = True, clust
     return out
 
 
+def default_extraction(episodes: list[dict[str, Any]], **cluster: Any) -> Any:
+    """The default extraction of the episodes: the state embedder (each step's observation) and
+    ``ClusterConfig(n_skills=8, **cluster)`` (``cluster`` sets the K-means seed, algorithm, seedings...)."""
+    from sb3_extract.offline.cluster import ClusterConfig, extract_skills
+
+    embeddings = [e["observations"][: len(e["actions"])].astype(np.float32) for e in episodes]
+    return extract_skills(embeddings, ClusterConfig(n_skills=8, **cluster))
+
+
 def extraction_stats(episodes: list[dict[str, Any]], cluster_seeds: int = 1) -> dict[str, Any]:
     """Segments of the default extraction (state embedder of the observations, ``ClusterConfig(n_skills=8, seed=0)``)
     and the compressibility of 30-step windows grouped by extracted skill. With ``cluster_seeds`` > 1 also the median
     segment of the same extraction with K-means seeds ``0..cluster_seeds-1`` (its spread over seeds: on 120 episodes
     of the default data seeds 0-4 gave medians from 28 to 46)."""
-    from sb3_extract.offline.cluster import ClusterConfig, extract_skills
-
-    embeddings = [e["observations"][: len(e["actions"])].astype(np.float32) for e in episodes]
-    extraction = extract_skills(embeddings, ClusterConfig(n_skills=8, seed=0))
+    extraction = default_extraction(episodes, seed=0)
     by_seed = {0: extraction}
     for seed in range(1, cluster_seeds):
-        by_seed[seed] = extract_skills(embeddings, ClusterConfig(n_skills=8, seed=seed))
+        by_seed[seed] = default_extraction(episodes, seed=seed)
     lengths = np.array([len(s) for s in extraction.segments])
     groups: dict[Any, list[np.ndarray]] = defaultdict(list)
     for s in extraction.segments:

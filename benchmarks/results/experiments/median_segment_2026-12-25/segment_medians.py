@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """The default extraction's median segment on a kitchen dataset, per K-means seed and fitting algorithm, with each
-fit's inertia per clustered row (lower: closer to converged) and the last-segment statistics of
+fit's inertia per fitted row (lower: closer to the K-means optimum) and the last-segment statistics of
 ``kitchen_world.last_segment_stats``::
 
     python segment_medians.py --dataset DIR [--seeds 3] [--fits minibatch:3,kmeans:10] [--json OUT]
@@ -23,8 +23,6 @@ sys.path.insert(0, str(BENCHMARKS))
 
 import kitchen_world  # noqa: E402
 
-from sb3_extract.offline.cluster import ClusterConfig, extract_skills  # noqa: E402
-
 
 def parse_fits(text: str) -> list[tuple[bool, int]]:
     fits = []
@@ -45,11 +43,10 @@ def main() -> None:
     args = parser.parse_args()
 
     episodes = kitchen_world.load_episodes(args.dataset)
-    embeddings = [e["observations"][: len(e["actions"])].astype(np.float32) for e in episodes]
     rows = []
     for minibatch, n_init in parse_fits(args.fits):
         for seed in range(args.seeds):
-            extraction = extract_skills(embeddings, ClusterConfig(n_skills=8, seed=seed, minibatch=minibatch, n_init=n_init))
+            extraction = kitchen_world.default_extraction(episodes, seed=seed, minibatch=minibatch, n_init=n_init)
             fit = extraction.clusterer.fit_info  # both algorithms' inertia over the same rows (the fitted ones)
             row = {
                 "fit": f"{'minibatch' if minibatch else 'kmeans'}:{n_init}",
